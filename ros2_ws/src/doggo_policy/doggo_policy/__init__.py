@@ -1,0 +1,1 @@
+"""Doggo balance policy: the robot contract, policy files and the balance node."""

@@ -1,0 +1,70 @@
+"""Small rclpy helpers shared by every node: diagnostics, message conversion, QoS.
+
+Imports rclpy and message packages: use only from node modules, never from the contract.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+OK = 0
+WARN = 1
+ERROR = 2
+STALE = 3
+
+#: QoS of the control topics: reliable, keep last 10.
+CONTROL_QOS = QoSProfile(
+    depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+)
+
+
+def diagnostic_status(
+    name: str, level: int, message: str, values: Mapping[str, object] | None = None, hardware_id: str = ""
+) -> DiagnosticStatus:
+    """Build one DiagnosticStatus with its key/values as strings."""
+    st = DiagnosticStatus()
+    st.name = name
+    st.level = bytes([level])
+    st.message = message
+    st.hardware_id = hardware_id
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in (values or {}).items()]
+    return st
+
+
+def publish_diagnostics(node: Node, publisher, statuses: Sequence[DiagnosticStatus]) -> None:
+    """Publish statuses on /diagnostics stamped with the node's clock."""
+    msg = DiagnosticArray()
+    msg.header.stamp = node.get_clock().now().to_msg()
+    msg.status = list(statuses)
+    publisher.publish(msg)
+
+
+def joint_state_by_name(
+    msg: JointState, names: Sequence[str]
+) -> tuple[list[float], list[float], list[float]] | None:
+    """Positions, velocities, efforts of ``names`` from a JointState; None if any is missing.
+
+    Missing velocity / effort arrays (empty, as the message allows) yield NaN entries so the
+    caller's finiteness check decides what to do.
+    """
+    index = {n: i for i, n in enumerate(msg.name)}
+    if any(n not in index for n in names):
+        return None
+    pos, vel, eff = [], [], []
+    for n in names:
+        i = index[n]
+        pos.append(msg.position[i] if i < len(msg.position) else math.nan)
+        vel.append(msg.velocity[i] if i < len(msg.velocity) else math.nan)
+        eff.append(msg.effort[i] if i < len(msg.effort) else math.nan)
+    return pos, vel, eff
+
+
+def stamp_to_sec(stamp) -> float:
+    """builtin_interfaces/Time -> float seconds."""
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9

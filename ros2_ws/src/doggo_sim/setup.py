@@ -1,0 +1,33 @@
+"""ament_python package doggo_sim."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "doggo_sim"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob("config/*")),
+        ("share/" + PACKAGE + "/launch", glob("launch/*.xml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="Doggo balance developers",
+    maintainer_email="doggo-balance@example.org",
+    description="PyBullet simulation of Stanford Doggo on a 3-DoF vibrating bench: Gymnasium env, evaluation, SAC training and the sim node.",
+    license="MIT",
+    extras_require={"test": ["pytest"]},
+    entry_points={
+        "console_scripts": [
+            "sim_node = doggo_sim.sim_node:main",
+            "evaluate = doggo_sim.evaluate:main",
+            "train = doggo_sim.train:main",
+        ],
+    },
+)
