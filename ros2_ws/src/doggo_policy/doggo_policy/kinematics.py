@@ -52,7 +52,9 @@ def inverse_kinematics(x: float, z: float) -> tuple[float, float]:
     return leg_to_motors(theta, gamma_for_length(length))
 
 
-def knee_positions(m_alpha: float, m_beta: float) -> tuple[tuple[float, float], tuple[float, float]]:
+def knee_positions(
+    m_alpha: float, m_beta: float
+) -> tuple[tuple[float, float], tuple[float, float]]:
     """Knee points of the alpha and beta upper links (x forward, z up) [m]."""
     alpha = m_alpha + math.pi / 2.0
     beta = m_beta - math.pi / 2.0

@@ -124,7 +124,9 @@ def load_policy(path: str | os.PathLike[str]) -> LoadedPolicy:
     expected = contract.metadata()
     mismatched = [k for k, v in expected.items() if meta.get(k) != v]
     if mismatched:
-        details = "; ".join(f"{k}: file {meta.get(k)!r} != contract {expected[k]!r}" for k in mismatched)
+        details = "; ".join(
+            f"{k}: file {meta.get(k)!r} != contract {expected[k]!r}" for k in mismatched
+        )
         raise PolicyFileError(f"{path} was made for another robot contract ({details})")
     module = torch.jit.load(str(path), map_location="cpu")
     module.eval()

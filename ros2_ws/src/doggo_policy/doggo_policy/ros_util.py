@@ -25,7 +25,11 @@ CONTROL_QOS = QoSProfile(
 
 
 def diagnostic_status(
-    name: str, level: int, message: str, values: Mapping[str, object] | None = None, hardware_id: str = ""
+    name: str,
+    level: int,
+    message: str,
+    values: Mapping[str, object] | None = None,
+    hardware_id: str = "",
 ) -> DiagnosticStatus:
     """Build one DiagnosticStatus with its key/values as strings."""
     st = DiagnosticStatus()
@@ -68,3 +72,33 @@ def joint_state_by_name(
 def stamp_to_sec(stamp) -> float:
     """builtin_interfaces/Time -> float seconds."""
     return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def spin_until_signal(node: Node, signals: Sequence[int] = (2, 15), poll_s: float = 0.05) -> int:
+    """Spin ``node`` until one of ``signals`` (default SIGINT, SIGTERM) arrives; return it.
+
+    Installs Python handlers for ``signals``: start rclpy with
+    ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)`` so that the context stays
+    valid after the signal and the node can still flush, publish or close files.
+    """
+    import signal
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    received: list[int] = []
+
+    def _handler(signum: int, _frame: object) -> None:
+        received.append(signum)
+
+    previous = {s: signal.signal(s, _handler) for s in signals}
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not received and node.context.ok():
+            executor.spin_once(timeout_sec=poll_s)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return received[0] if received else 0

@@ -1,0 +1,280 @@
+"""Gymnasium environment ``DoggoBalance-v0``: keep the trunk level on the vibrating bench.
+
+Observation: the contract's 28 numbers (joint positions, velocities, link-side torques, trunk
+quaternion with yaw removed).  Action: 8 numbers in [-1, 1]; joint targets are
+``nominal + phi * a`` (paper Eq. 3 with the stand pose as offset).  Reward: paper Eq. 2,
+``r = 1 - ||o_b - o_b'|| - k ||p_b - p_b'||`` with k = 0.01 (Euler angles and position of the
+trunk before / after the action), plus two optional shaping terms of ours that are zero by
+default: ``- tilt_weight * theta_z`` and ``- action_rate_weight * ||a - a_prev||^2``.
+The episode terminates when theta_z of the robot >= pi/2 and is truncated after
+``episode_seconds``.  Noise: multiplicative Gaussian ``obs_noise`` on observations and additive
+``action_noise`` on actions (5 % each by default, as in the paper).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from bench_driver.profiles import DEFAULT_AMPLITUDE_M, MODES, DisturbanceProfile, ProfileConfig
+from doggo_policy import contract
+from doggo_policy.orientation import from_rpy, multiply, normalize, remove_yaw, to_rpy
+from doggo_sim.curriculum import (
+    CurriculumConfig,
+    DisturbanceCurriculum,
+    RandomizationConfig,
+)
+from doggo_sim.world import DoggoWorld, SimConfig
+
+_NOMINAL = np.array(contract.NOMINAL_POSITIONS)
+_SCALE = np.array(contract.ACTION_SCALE_RAD)
+_LOWER = np.array(contract.JOINT_LOWER_RAD)
+_UPPER = np.array(contract.JOINT_UPPER_RAD)
+
+
+def observation_vector(
+    q: np.ndarray, dq: np.ndarray, tau: np.ndarray, quat: tuple[float, ...]
+) -> np.ndarray:
+    """The contract's 28-number observation (yaw removed from the quaternion)."""
+    obs = np.empty(contract.OBSERVATION_SIZE, dtype=np.float64)
+    obs[contract.OBS_POSITION] = q
+    obs[contract.OBS_VELOCITY] = dq
+    obs[contract.OBS_EFFORT] = tau
+    obs[contract.OBS_QUATERNION] = remove_yaw(quat)
+    return obs
+
+
+class DoggoBalanceEnv(gym.Env):
+    """Doggo on the 3-DoF bench (see module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 25}
+
+    def __init__(
+        self,
+        delta_deg_s: float = 100.0,
+        epsilon_deg: float = 90.0,
+        disturbance: str = "sine",
+        amplitude_m: float = DEFAULT_AMPLITUDE_M,
+        noise_m: float = 0.0,
+        ramp_rate_deg_s: float = 1.0,
+        ramp_limit_deg: float = 45.0,
+        random_tilt_deg: float = 5.0,
+        episode_seconds: float = 10.0,
+        settle_seconds: float = 0.5,
+        obs_noise: float = 0.05,
+        action_noise: float = 0.05,
+        reward_k: float = 0.01,
+        tilt_weight: float = 0.0,
+        action_rate_weight: float = 0.0,
+        curriculum: bool = False,
+        curriculum_config: CurriculumConfig | None = None,
+        randomization: RandomizationConfig | None = None,
+        sim_config: SimConfig | None = None,
+        trunk_mass_kg: float | None = None,
+        velocity_scale: float = 1.0,
+        torque_scale: float = 1.0,
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__()
+        if disturbance not in MODES:
+            raise ValueError(f"unknown disturbance {disturbance!r}; expected one of {MODES}")
+        for name, v in (
+            ("episode_seconds", episode_seconds),
+            ("obs_noise", obs_noise),
+            ("action_noise", action_noise),
+            ("settle_seconds", settle_seconds),
+        ):
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}")
+        self.profile_cfg = ProfileConfig(
+            mode=disturbance,
+            delta_deg_s=delta_deg_s,
+            epsilon_deg=epsilon_deg,
+            amplitude_m=amplitude_m,
+            noise_m=noise_m,
+            ramp_rate_deg_s=ramp_rate_deg_s,
+            ramp_limit_deg=ramp_limit_deg,
+            random_tilt_deg=random_tilt_deg,
+        )
+        DisturbanceProfile(self.profile_cfg)  # validates every setting now, not at reset
+        self.sim_cfg = sim_config or SimConfig()
+        self.episode_steps = max(1, int(round(episode_seconds * self.sim_cfg.control_rate_hz)))
+        self.settle_steps = int(round(settle_seconds * self.sim_cfg.control_rate_hz))
+        self.obs_noise = obs_noise
+        self.action_noise = action_noise
+        self.reward_k = reward_k
+        self.tilt_weight = tilt_weight
+        self.action_rate_weight = action_rate_weight
+        self.randomization = randomization or RandomizationConfig()
+        self.trunk_mass_kg = trunk_mass_kg
+        self.velocity_scale = velocity_scale
+        self.torque_scale = torque_scale
+        self.render_mode = render_mode
+        self.curriculum = DisturbanceCurriculum(curriculum_config, seed=0) if curriculum else None
+        self.observation_space = gym.spaces.Box(
+            -np.inf, np.inf, (contract.OBSERVATION_SIZE,), np.float32
+        )
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (contract.ACTION_SIZE,), np.float32)
+        self.world = DoggoWorld(self.sim_cfg, gui=render_mode == "human")
+        self._rng = np.random.default_rng(0)
+        self._seeded = False
+        self._step = 0
+        self._latency = 0
+        self._mount = (0.0, 0.0, 0.0, 1.0)
+        self._obs_queue: deque[np.ndarray] = deque(maxlen=8)
+        self._prev_action = np.zeros(contract.ACTION_SIZE)
+        self._sum_pf = 0.0
+        self._sum_robot = 0.0
+        self._episode_disturbance: dict[str, float] = {}
+
+    # ----------------------------------------------------------------------------------------
+    def _measure(self) -> np.ndarray:
+        q, dq, tau = self.world.joint_states()
+        quat = self.world.trunk_pose()[1]
+        if self._mount != (0.0, 0.0, 0.0, 1.0):
+            quat = multiply(quat, self._mount)
+        obs = observation_vector(q, dq * self.velocity_scale, tau * self.torque_scale, quat)
+        if self.obs_noise > 0:
+            obs = obs * (1.0 + self.obs_noise * self._rng.standard_normal(obs.shape))
+            obs[contract.OBS_QUATERNION] = normalize(obs[contract.OBS_QUATERNION])
+        return obs
+
+    def _observe(self) -> np.ndarray:
+        self._obs_queue.append(self._measure())
+        idx = max(0, len(self._obs_queue) - 1 - self._latency)
+        return self._obs_queue[idx].astype(np.float32)
+
+    def _info(self) -> dict[str, Any]:
+        n = max(1, self._step)
+        return {
+            "tilt_robot_rad": self.world.tilt_robot(),
+            "tilt_bench_rad": self.world.tilt_bench(),
+            "time_s": self._step * self.sim_cfg.control_dt,
+            "episode_eta_pf": (self._sum_pf - self._sum_robot) / self._sum_pf
+            if self._sum_pf > 0
+            else None,
+            "mean_tilt_robot_rad": self._sum_robot / n,
+            "curriculum_level": self.curriculum.level if self.curriculum else None,
+            **self._episode_disturbance,
+        }
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: new disturbance (curriculum / randomisation), settle, observe."""
+        if self.curriculum is not None and self._step > 0:
+            fell = self.world.tilt_robot() >= math.pi / 2
+            eta = (self._sum_pf - self._sum_robot) / self._sum_pf if self._sum_pf > 0 else None
+            self.curriculum.update(fell, eta)
+        super().reset(seed=seed)
+        if seed is not None or not self._seeded:
+            base = 0 if seed is None else int(seed)
+            self._rng = np.random.default_rng(base)
+            if self.curriculum is not None:
+                self.curriculum = DisturbanceCurriculum(self.curriculum.cfg, seed=base)
+            self._seeded = True
+        cfg = self.profile_cfg
+        if self.curriculum is not None:
+            d = self.curriculum.draw(cfg.delta_deg_s, cfg.epsilon_deg)
+            cfg = replace(
+                cfg,
+                amplitude_m=min(0.08, cfg.amplitude_m * d.amplitude_scale),
+                delta_deg_s=d.delta_deg_s,
+                epsilon_deg=d.epsilon_deg,
+            )
+        cfg = replace(cfg, seed=int(self._rng.integers(2**31)))
+        self._episode_disturbance = {
+            "delta_deg_s": cfg.delta_deg_s,
+            "epsilon_deg": cfg.epsilon_deg,
+            "amplitude_m": cfg.amplitude_m,
+        }
+        r = self.randomization
+        if r.enabled:
+            self.world.set_trunk_mass(float(self._rng.uniform(*r.trunk_mass_kg)))
+            self.world.set_friction(float(self._rng.uniform(*r.foot_friction)))
+            self.world.set_motor_strength(float(self._rng.uniform(*r.motor_strength)))
+            self._latency = int(self._rng.integers(r.latency_steps[0], r.latency_steps[1] + 1))
+            err = math.radians(r.imu_mount_error_deg)
+            self._mount = from_rpy(
+                float(self._rng.uniform(-err, err)), float(self._rng.uniform(-err, err)), 0.0
+            )
+        elif self.trunk_mass_kg is not None:
+            self.world.set_trunk_mass(self.trunk_mass_kg)
+        # Settle on the platform held at the profile's t = 0 pose, then start its clock.
+        self.world.reset(DisturbanceProfile(cfg), frozen=True)
+        hold = _NOMINAL.copy()
+        for _ in range(self.settle_steps):
+            self.world.step(hold)
+        self.world.start_disturbance()
+        self._step = 0
+        self._sum_pf = 0.0
+        self._sum_robot = 0.0
+        self._prev_action = np.zeros(contract.ACTION_SIZE)
+        self._obs_queue.clear()
+        obs = self._observe()
+        return obs, self._info()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply one action for one control period."""
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (contract.ACTION_SIZE,):
+            raise ValueError(f"action must have {contract.ACTION_SIZE} entries, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains non-finite values: {a.tolist()}")
+        a = np.clip(a, -1.0, 1.0)
+        if self.action_noise > 0:
+            a = np.clip(a + self.action_noise * self._rng.standard_normal(a.shape), -1.0, 1.0)
+        pos0, quat0 = self.world.trunk_pose()
+        eul0 = to_rpy(quat0)
+        targets = np.clip(_NOMINAL + _SCALE * a, _LOWER, _UPPER)
+        self.world.step(targets)
+        self._step += 1
+        pos1, quat1 = self.world.trunk_pose()
+        eul1 = to_rpy(quat1)
+        d_eul = [
+            (b - c + math.pi) % (2 * math.pi) - math.pi for b, c in zip(eul1, eul0, strict=True)
+        ]
+        d_pos = np.subtract(pos1, pos0)
+        tilt = self.world.tilt_robot()
+        tilt_bench = self.world.tilt_bench()
+        self._sum_pf += tilt_bench
+        self._sum_robot += tilt
+        reward = (
+            1.0
+            - math.sqrt(sum(v * v for v in d_eul))
+            - self.reward_k * float(np.linalg.norm(d_pos))
+        )
+        if self.tilt_weight:
+            reward -= self.tilt_weight * tilt
+        if self.action_rate_weight:
+            reward -= self.action_rate_weight * float(np.sum((a - self._prev_action) ** 2))
+        self._prev_action = a
+        terminated = tilt >= math.pi / 2
+        truncated = self._step >= self.episode_steps
+        obs = self._observe()
+        info = self._info()
+        info["tilt_robot_rad"] = tilt
+        info["tilt_bench_rad"] = tilt_bench
+        info["fell"] = terminated
+        return obs, float(reward), terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        """rgb_array: a 320x240 image of the robot on the bench (TinyRenderer)."""
+        if self.render_mode != "rgb_array":
+            return None
+        p = self.world.bullet
+        pos = self.world.trunk_pose()[0]
+        view = p.computeViewMatrixFromYawPitchRoll(pos, 1.0, 30, -20, 0, 2)
+        proj = p.computeProjectionMatrixFOV(60, 320 / 240, 0.05, 10)
+        _, _, rgba, _, _ = p.getCameraImage(320, 240, view, proj, renderer=p.ER_TINY_RENDERER)
+        return np.asarray(rgba, dtype=np.uint8).reshape(240, 320, 4)[:, :, :3]
+
+    def close(self) -> None:
+        self.world.close()

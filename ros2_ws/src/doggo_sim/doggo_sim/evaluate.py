@@ -1,0 +1,337 @@
+"""Evaluation runner: groups x vibration conditions -> mean tilts and balance efficiencies.
+
+``python -m doggo_sim.evaluate --conditions 100:90,50:45 --groups PF,CG,EG --seconds 30``
+(``ros2 run doggo_sim evaluate`` on a ROS machine).  Groups:
+
+* ``PF``: the bench platform itself (its mean theta_z);
+* ``CG``: the robot with its joints held at the initial pose (no controller);
+* ``EG``: the trained policy (``--policy PATH``, default the bundled policy file).
+
+Every run of a condition uses the same disturbance seed, so PF, CG and EG see the same bench
+motion; eta_PF of a run compares the robot with the bench of that same run (Eq. 11), eta_CG
+compares it with the CG run of the same condition and seed (Eq. 12).  Runs go to parallel
+processes (one per core by default).  Output: a table on stdout and, with ``--json``, the
+``{"results": [...]}`` document described in the README.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from doggo_policy import contract
+
+GROUPS = ("PF", "CG", "EG")
+#: The 18 conditions of the paper's Table 1.
+PAPER_DELTAS = (50.0, 80.0, 100.0, 120.0, 160.0, 200.0)
+PAPER_EPSILONS = (45.0, 90.0, 120.0)
+PAPER_CONDITIONS = tuple((d, e) for d in PAPER_DELTAS for e in PAPER_EPSILONS)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One evaluation run."""
+
+    delta_deg_s: float
+    epsilon_deg: float
+    group: str
+    seed: int
+    seconds: float
+    policy: str | None = None
+    disturbance: str = "sine"
+    obs_noise: float = 0.05
+    action_noise: float = 0.05
+    trunk_mass_kg: float | None = None
+    velocity_scale: float = 1.0
+    torque_scale: float = 1.0
+    ramp_rate_deg_s: float = 1.0
+    record_series: bool = False
+
+
+@dataclass
+class RunResult:
+    """Outcome of one run (tilts in degrees; eta in percent, None where it does not apply)."""
+
+    delta_deg_s: float
+    epsilon_deg: float
+    group: str
+    seed: int
+    seconds: float
+    mean_tilt_deg: float
+    mean_bench_tilt_deg: float
+    eta_pf: float | None
+    eta_cg: float | None
+    fell: bool
+    fell_at_s: float | None = None
+    bench_tilt_at_fall_deg: float | None = None
+    series: dict[str, list[float]] | None = None
+
+
+def parse_conditions(text: str) -> list[tuple[float, float]]:
+    """``"100:90,50:45"`` or ``"paper"`` -> [(delta, epsilon), ...]."""
+    if text.strip().lower() in ("paper", "all", "table1"):
+        return list(PAPER_CONDITIONS)
+    out = []
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        try:
+            d, e = item.split(":")
+            cond = (float(d), float(e))
+        except ValueError:
+            raise ValueError(
+                f"bad condition {item!r}: expected DELTA:EPSILON, e.g. 100:90"
+            ) from None
+        if not all(math.isfinite(v) and v >= 0 for v in cond):
+            raise ValueError(f"bad condition {item!r}: values must be finite and >= 0")
+        out.append(cond)
+    if not out:
+        raise ValueError("no conditions given")
+    return out
+
+
+def parse_groups(text: str) -> list[str]:
+    """``"PF,CG,EG"`` -> validated list."""
+    groups = [g.strip().upper() for g in text.split(",") if g.strip()]
+    bad = [g for g in groups if g not in GROUPS]
+    if bad or not groups:
+        raise ValueError(f"unknown group(s) {bad}; expected some of {GROUPS}")
+    return groups
+
+
+def _controller(spec: RunSpec):
+    """obs -> absolute joint targets, or None for "hold the initial pose"."""
+    if spec.group in ("PF", "CG"):
+        return None
+    import torch
+
+    from doggo_policy.policy_file import bundled_policy_path, load_policy
+
+    torch.set_num_threads(1)
+    policy = load_policy(spec.policy or bundled_policy_path())
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            out = policy.module(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))
+        return out.numpy().reshape(-1)
+
+    return act
+
+
+def run_one(spec: RunSpec) -> RunResult:
+    """Run one group at one condition in this process."""
+    from doggo_sim.env import DoggoBalanceEnv
+
+    controller = _controller(spec)
+    held = controller is None
+    env = DoggoBalanceEnv(
+        delta_deg_s=spec.delta_deg_s,
+        epsilon_deg=spec.epsilon_deg,
+        disturbance=spec.disturbance,
+        ramp_rate_deg_s=spec.ramp_rate_deg_s,
+        episode_seconds=spec.seconds,
+        obs_noise=spec.obs_noise,
+        action_noise=0.0 if held else spec.action_noise,
+        trunk_mass_kg=spec.trunk_mass_kg,
+        velocity_scale=spec.velocity_scale,
+        torque_scale=spec.torque_scale,
+    )
+    nominal = np.array(contract.NOMINAL_POSITIONS)
+    scale = np.array(contract.ACTION_SCALE_RAD)
+    series: dict[str, list[float]] = {"t": [], "robot": [], "bench": []}
+    try:
+        obs, _ = env.reset(seed=spec.seed)
+        sum_r = sum_b = 0.0
+        n = 0
+        fell_at = bench_at_fall = None
+        while True:
+            if held:
+                action = np.zeros(contract.ACTION_SIZE)
+            else:
+                action = (controller(obs) - nominal) / scale
+            obs, _, term, trunc, info = env.step(action)
+            tr, tb = info["tilt_robot_rad"], info["tilt_bench_rad"]
+            sum_r += tr
+            sum_b += tb
+            n += 1
+            if spec.record_series:
+                series["t"].append(info["time_s"])
+                series["robot"].append(math.degrees(tr))
+                series["bench"].append(math.degrees(tb))
+            if term:
+                fell_at, bench_at_fall = info["time_s"], math.degrees(tb)
+                break
+            if trunc:
+                break
+    finally:
+        env.close()
+    mean_r, mean_b = sum_r / n, sum_b / n
+    is_pf = spec.group == "PF"
+    mean = mean_b if is_pf else mean_r
+    eta_pf = None if is_pf or mean_b == 0 else 100.0 * (mean_b - mean_r) / mean_b
+    return RunResult(
+        delta_deg_s=spec.delta_deg_s,
+        epsilon_deg=spec.epsilon_deg,
+        group=spec.group,
+        seed=spec.seed,
+        seconds=n * 0.01 if fell_at is not None else spec.seconds,
+        mean_tilt_deg=math.degrees(mean),
+        mean_bench_tilt_deg=math.degrees(mean_b),
+        eta_pf=eta_pf,
+        eta_cg=None,
+        fell=fell_at is not None,
+        fell_at_s=fell_at,
+        bench_tilt_at_fall_deg=bench_at_fall,
+        series=series if spec.record_series else None,
+    )
+
+
+def add_eta_cg(results: list[RunResult]) -> None:
+    """Fill eta_CG of controlled groups from the CG run of the same condition and seed."""
+    cg = {
+        (r.delta_deg_s, r.epsilon_deg, r.seed): r.mean_tilt_deg for r in results if r.group == "CG"
+    }
+    for r in results:
+        if r.group in ("PF", "CG"):
+            continue
+        ref = cg.get((r.delta_deg_s, r.epsilon_deg, r.seed))
+        if ref:
+            r.eta_cg = 100.0 * (ref - r.mean_tilt_deg) / ref
+
+
+def _worker_init() -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def run_specs(
+    specs: list[RunSpec], workers: int | None = None, progress: bool = True
+) -> list[RunResult]:
+    """Run specs in parallel processes (spawned), keeping their order."""
+    workers = workers or os.cpu_count() or 1
+    workers = max(1, min(workers, len(specs)))
+    if workers == 1:
+        results = []
+        for s in _progress(specs, progress, len(specs)):
+            results.append(run_one(s))
+        return results
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_worker_init) as pool:
+        it = pool.imap(run_one, specs)
+        return list(_progress(it, progress, len(specs)))
+
+
+def _progress(it, enabled: bool, total: int):
+    if not enabled:
+        return it
+    from tqdm import tqdm
+
+    return tqdm(it, total=total, unit="run", file=sys.stderr, dynamic_ncols=True)
+
+
+def evaluate(
+    conditions: list[tuple[float, float]],
+    groups: list[str],
+    seconds: float = 30.0,
+    seed: int = 0,
+    policy: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    **spec_kwargs: Any,
+) -> list[RunResult]:
+    """Run every group at every condition; eta_CG needs CG among the groups."""
+    specs = [
+        RunSpec(d, e, g, seed, seconds, policy=policy, **spec_kwargs)
+        for d, e in conditions
+        for g in groups
+    ]
+    results = run_specs(specs, workers, progress)
+    add_eta_cg(results)
+    return results
+
+
+def results_json(results: list[RunResult]) -> dict[str, Any]:
+    """The JSON document of a list of results."""
+    rows = []
+    for r in results:
+        d = asdict(r)
+        if d.get("series") is None:
+            d.pop("series", None)
+        rows.append(d)
+    return {"results": rows}
+
+
+def format_table(results: list[RunResult]) -> str:
+    """Human-readable table."""
+    head = f"{'delta':>6} {'eps':>5} {'group':<6} {'tilt[deg]':>9} {'eta_PF[%]':>9} {'eta_CG[%]':>9} fell"
+    lines = [head, "-" * len(head)]
+    fmt = lambda v: f"{v:9.2f}" if v is not None else f"{'-':>9}"  # noqa: E731
+    for r in results:
+        lines.append(
+            f"{r.delta_deg_s:6.0f} {r.epsilon_deg:5.0f} {r.group:<6} {r.mean_tilt_deg:9.3f} "
+            f"{fmt(r.eta_pf)} {fmt(r.eta_cg)} {'yes' if r.fell else 'no'}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point ``evaluate``."""
+    ap = argparse.ArgumentParser(prog="evaluate", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--conditions", default="100:90", help="DELTA:EPS,... or 'paper' (18)")
+    ap.add_argument("--groups", default="PF,CG,EG")
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--policy", help="TorchScript policy file (default: the bundled one)")
+    ap.add_argument("--json", type=Path, help="write results JSON here")
+    ap.add_argument("--workers", type=int, help="parallel processes (default: all cores)")
+    ap.add_argument("--obs-noise", type=float, default=0.05)
+    ap.add_argument("--action-noise", type=float, default=0.05)
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        conditions = parse_conditions(args.conditions)
+        groups = parse_groups(args.groups)
+        if not (args.seconds > 0 and math.isfinite(args.seconds)):
+            raise ValueError("--seconds must be > 0")
+        if "EG" in groups:
+            from doggo_policy.policy_file import PolicyFileError, bundled_policy_path, load_policy
+
+            try:
+                load_policy(args.policy or bundled_policy_path())
+            except PolicyFileError as exc:
+                raise ValueError(str(exc)) from None
+    except ValueError as exc:
+        print(f"evaluate: error: {exc}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    results = evaluate(
+        conditions,
+        groups,
+        seconds=args.seconds,
+        seed=args.seed,
+        policy=args.policy,
+        workers=args.workers,
+        progress=not args.no_progress,
+        obs_noise=args.obs_noise,
+        action_noise=args.action_noise,
+    )
+    print(format_table(results))
+    print(f"({len(results)} runs in {time.perf_counter() - t0:.1f} s)")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results_json(results), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

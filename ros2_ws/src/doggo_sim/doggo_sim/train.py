@@ -1,0 +1,363 @@
+"""Train the SAC balance policy (Stable-Baselines3) and export it as a TorchScript policy file.
+
+``python -m doggo_sim.train --config CONFIG.yaml [--total-steps N] [--run-dir DIR] ...``
+(``ros2 run doggo_sim train`` on a ROS machine).  A run directory holds the resolved config
+(``config.yaml``), TensorBoard logs (``tb/``), a CSV of periodic deterministic evaluations
+(``eval.csv``: steps, wall time, eta_PF at the training condition), checkpoints
+(``checkpoints/``: model + replay buffer, so ``--resume`` continues an interrupted run) and the
+exported ``policy.pt``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from tqdm import tqdm
+
+from doggo_policy.policy_file import DeterministicActor, save_policy
+from doggo_sim.curriculum import CurriculumConfig, RandomizationConfig
+from doggo_sim.env import DoggoBalanceEnv
+from doggo_sim.world import SimConfig
+
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "train.yaml"
+
+DEFAULTS: dict[str, Any] = {
+    "seed": 0,
+    "total_steps": 150_000,
+    "torch_threads": 1,
+    "env": {
+        "delta_deg_s": 100.0,
+        "epsilon_deg": 90.0,
+        "disturbance": "sine",
+        "episode_seconds": 10.0,
+        "obs_noise": 0.05,
+        "action_noise": 0.05,
+        "reward_k": 0.01,
+        "tilt_weight": 10.0,
+        "action_rate_weight": 0.0,
+        "curriculum": True,
+    },
+    "curriculum": {},
+    "randomization": {"enabled": False},
+    "sac": {
+        "learning_rate": 0.0003,
+        "buffer_size": 300_000,
+        "learning_starts": 2_000,
+        "batch_size": 256,
+        "tau": 0.005,
+        "gamma": 0.98,
+        "train_freq": 1,
+        "gradient_steps": 1,
+        "ent_coef": "auto",
+        "net_arch": [256, 256],
+    },
+    "eval": {"every_steps": 10_000, "episodes": 2, "seconds": 10.0},
+    "checkpoint_every_steps": 25_000,
+}
+
+
+def deep_update(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
+    """Recursive dict merge (update wins); unknown top-level keys are rejected by callers."""
+    out = copy.deepcopy(base)
+    for k, v in update.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_update(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Defaults <- YAML file <- overrides, validated for unknown keys."""
+    cfg = copy.deepcopy(DEFAULTS)
+    if path is not None:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: a training config must be a mapping")
+        unknown = set(data) - set(DEFAULTS)
+        if unknown:
+            raise ValueError(f"{path}: unknown config keys {sorted(unknown)}")
+        cfg = deep_update(cfg, data)
+    return deep_update(cfg, overrides or {})
+
+
+def make_env(cfg: dict[str, Any], seed_offset: int = 0) -> DoggoBalanceEnv:
+    """Training env from a resolved config."""
+    env_kwargs = dict(cfg["env"])
+    env = DoggoBalanceEnv(
+        curriculum_config=CurriculumConfig(**cfg["curriculum"]),
+        randomization=RandomizationConfig(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in cfg["randomization"].items()}
+        ),
+        sim_config=SimConfig(),
+        **env_kwargs,
+    )
+    env.reset(seed=int(cfg["seed"]) + seed_offset)
+    return env
+
+
+def actor_from_sac(model: SAC) -> DeterministicActor:
+    """Copy SB3's actor mean path (latent_pi -> mu) into a DeterministicActor."""
+    widths = [m.out_features for m in model.actor.latent_pi if isinstance(m, torch.nn.Linear)]
+    actor = DeterministicActor(tuple(widths))
+    src = [m for m in model.actor.latent_pi if isinstance(m, torch.nn.Linear)]
+    dst = [m for m in actor.latent if isinstance(m, torch.nn.Linear)]
+    with torch.no_grad():
+        for s, d in zip(src, dst, strict=True):
+            d.weight.copy_(s.weight)
+            d.bias.copy_(s.bias)
+        actor.mu.weight.copy_(model.actor.mu.weight)
+        actor.mu.bias.copy_(model.actor.mu.bias)
+    return actor.eval()
+
+
+def evaluate_eta(actor: DeterministicActor, cfg: dict[str, Any], seed: int) -> dict[str, float]:
+    """Deterministic episodes at the training condition: eta_PF [%] and mean tilts [deg]."""
+    ev = cfg["eval"]
+    env = DoggoBalanceEnv(
+        delta_deg_s=cfg["env"]["delta_deg_s"],
+        epsilon_deg=cfg["env"]["epsilon_deg"],
+        disturbance=cfg["env"]["disturbance"],
+        episode_seconds=float(ev["seconds"]),
+        obs_noise=cfg["env"]["obs_noise"],
+        action_noise=cfg["env"]["action_noise"],
+    )
+    sum_pf = sum_robot = 0.0
+    falls = 0
+    try:
+        for ep in range(int(ev["episodes"])):
+            obs, _ = env.reset(seed=10_000 + seed + ep)
+            done = False
+            while not done:
+                with torch.inference_mode():
+                    tgt = actor(torch.as_tensor(obs).reshape(1, -1)).numpy().reshape(-1)
+                action = (tgt - env_nominal()) / env_scale()
+                obs, _, term, trunc, info = env.step(action)
+                sum_pf += info["tilt_bench_rad"]
+                sum_robot += info["tilt_robot_rad"]
+                falls += int(term)
+                done = term or trunc
+    finally:
+        env.close()
+    eta = 100.0 * (sum_pf - sum_robot) / sum_pf if sum_pf > 0 else float("nan")
+    n = max(1, int(ev["episodes"]) * int(round(float(ev["seconds"]) * 100)))
+    return {
+        "eta_pf": eta,
+        "tilt_bench_deg": math.degrees(sum_pf / n),
+        "tilt_robot_deg": math.degrees(sum_robot / n),
+        "falls": falls,
+    }
+
+
+def env_nominal() -> np.ndarray:
+    from doggo_policy import contract
+
+    return np.array(contract.NOMINAL_POSITIONS)
+
+
+def env_scale() -> np.ndarray:
+    from doggo_policy import contract
+
+    return np.array(contract.ACTION_SCALE_RAD)
+
+
+class TrainingMonitor(BaseCallback):
+    """Progress bar, periodic deterministic eta_PF evaluation to CSV, checkpoints."""
+
+    def __init__(self, cfg: dict[str, Any], run_dir: Path, start_wall: float, quiet: bool) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.run_dir = run_dir
+        self.start_wall = start_wall
+        self.quiet = quiet
+        self.bar: tqdm | None = None
+        self.last_eta = float("nan")
+        self.best_eta = -float("inf")
+        self.csv_path = run_dir / "eval.csv"
+
+    def _on_training_start(self) -> None:
+        total = int(self.cfg["total_steps"])
+        self.bar = tqdm(
+            total=total,
+            initial=self.num_timesteps,
+            disable=self.quiet,
+            unit="step",
+            dynamic_ncols=True,
+            file=sys.stderr,
+        )
+        if not self.csv_path.exists():
+            with self.csv_path.open("w", newline="") as f:
+                csv.writer(f).writerow(
+                    [
+                        "steps",
+                        "wall_s",
+                        "eta_pf",
+                        "tilt_bench_deg",
+                        "tilt_robot_deg",
+                        "falls",
+                        "curriculum_level",
+                    ]
+                )
+
+    def _on_step(self) -> bool:
+        if self.bar is not None:
+            self.bar.update(1)
+        n = self.num_timesteps
+        if n % int(self.cfg["eval"]["every_steps"]) == 0:
+            self.evaluate_now()
+        if n % int(self.cfg["checkpoint_every_steps"]) == 0:
+            save_checkpoint(self.model, self.run_dir)
+        return True
+
+    def evaluate_now(self) -> dict[str, float]:
+        actor = actor_from_sac(self.model)
+        res = evaluate_eta(actor, self.cfg, seed=int(self.cfg["seed"]))
+        self.last_eta = res["eta_pf"]
+        level = getattr(self.training_env.envs[0].unwrapped, "curriculum", None)
+        lv = level.level if level is not None else float("nan")
+        wall = time.time() - self.start_wall
+        with self.csv_path.open("a", newline="") as f:
+            csv.writer(f).writerow(
+                [
+                    self.num_timesteps,
+                    f"{wall:.1f}",
+                    f"{res['eta_pf']:.3f}",
+                    f"{res['tilt_bench_deg']:.4f}",
+                    f"{res['tilt_robot_deg']:.4f}",
+                    res["falls"],
+                    f"{lv:.2f}",
+                ]
+            )
+        self.logger.record("eval/eta_pf", res["eta_pf"])
+        self.logger.record("eval/tilt_robot_deg", res["tilt_robot_deg"])
+        self.logger.record("curriculum/level", lv)
+        if res["eta_pf"] > self.best_eta and res["falls"] == 0:
+            self.best_eta = res["eta_pf"]
+            save_policy(actor, self.run_dir / "best_policy.pt", export_config(self.cfg))
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"eta_PF={res['eta_pf']:.1f}% level={lv:.2f}")
+        return res
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def export_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The part of the config embedded in the policy file."""
+    return json.loads(json.dumps(cfg, default=str))
+
+
+def save_checkpoint(model: SAC, run_dir: Path) -> None:
+    """Write model + replay buffer atomically enough to resume."""
+    ck = run_dir / "checkpoints"
+    ck.mkdir(parents=True, exist_ok=True)
+    model.save(ck / "latest_model.zip")
+    model.save_replay_buffer(ck / "latest_buffer.pkl")
+    (ck / "latest.json").write_text(json.dumps({"steps": int(model.num_timesteps)}))
+
+
+def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool = False) -> Path:
+    """Run SAC training to ``cfg['total_steps']``; returns the exported policy path."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(int(cfg["torch_threads"]))
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
+    env = Monitor(make_env(cfg))
+    sac = dict(cfg["sac"])
+    net_arch = list(sac.pop("net_arch"))
+    ck = run_dir / "checkpoints" / "latest_model.zip"
+    if resume and ck.exists():
+        model = SAC.load(ck, env=env, tensorboard_log=str(run_dir / "tb"))
+        model.load_replay_buffer(run_dir / "checkpoints" / "latest_buffer.pkl")
+        reset = False
+    else:
+        model = SAC(
+            "MlpPolicy",
+            env,
+            seed=int(cfg["seed"]),
+            policy_kwargs={"net_arch": net_arch, "activation_fn": torch.nn.ReLU},
+            tensorboard_log=str(run_dir / "tb"),
+            verbose=0,
+            device="cpu",
+            **sac,
+        )
+        reset = True
+    start = time.time()
+    cb = TrainingMonitor(cfg, run_dir, start, quiet)
+    remaining = int(cfg["total_steps"]) - int(model.num_timesteps)
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining,
+            callback=cb,
+            reset_num_timesteps=reset,
+            tb_log_name="sac",
+            progress_bar=False,
+        )
+    save_checkpoint(model, run_dir)
+    res = cb.evaluate_now()
+    actor = actor_from_sac(model)
+    out = run_dir / "policy.pt"
+    save_policy(actor, out, export_config(cfg))
+    summary = {
+        "steps": int(model.num_timesteps),
+        "wall_s": round(time.time() - start, 1),
+        "final_eval": res,
+        "best_eta_pf": cb.best_eta,
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    env.close()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point ``train``."""
+    ap = argparse.ArgumentParser(prog="train", description=__doc__.split("\n\n")[0])
+    ap.add_argument(
+        "--config", type=Path, default=DEFAULT_CONFIG_PATH if DEFAULT_CONFIG_PATH.exists() else None
+    )
+    ap.add_argument(
+        "--run-dir", type=Path, default=Path("runs") / time.strftime("sac-%Y%m%d-%H%M%S")
+    )
+    ap.add_argument("--total-steps", type=int)
+    ap.add_argument("--seed", type=int)
+    ap.add_argument("--eval-every", type=int, help="steps between deterministic evaluations")
+    ap.add_argument("--randomize", action="store_true", help="enable domain randomisation")
+    ap.add_argument("--resume", action="store_true", help="continue from run-dir/checkpoints")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+    overrides: dict[str, Any] = {}
+    if args.total_steps is not None:
+        overrides["total_steps"] = args.total_steps
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    if args.eval_every is not None:
+        overrides["eval"] = {"every_steps": args.eval_every}
+    if args.randomize:
+        overrides["randomization"] = {"enabled": True}
+    if args.resume and (args.run_dir / "config.yaml").exists():
+        cfg = load_config(None, yaml.safe_load((args.run_dir / "config.yaml").read_text()))
+        cfg = deep_update(cfg, overrides)
+    else:
+        cfg = load_config(args.config, overrides)
+    out = train(cfg, args.run_dir, resume=args.resume, quiet=args.quiet)
+    print(f"policy written to {out}")
+    print((args.run_dir / "summary.json").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,357 @@
+"""The PyBullet world: Doggo standing on the 3-DoF bench, stepped one control period at a time.
+
+Shared by the Gymnasium env, the evaluation runner and the ROS sim node, so all of them run
+the same physics.  Actuators are explicit link-side PD loops evaluated every physics step,
+``tau = clip(kp (q* - q) - kd dq, +-tau_max)`` with ``tau_max`` from the ODrive current limit
+(:data:`doggo_policy.contract.JOINT_TORQUE_LIMIT_NM`), so the torque the sim reports is the
+quantity the ODrive bridge publishes (gear ratio x 8.27 Iq / KV).  The platform is a dynamic
+body driven by stiff joint motors along the profile, so the robot feels its accelerations
+through the foot contacts.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from functools import cache
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils import bullet_client
+
+from bench_driver.profiles import BenchGeometry, DisturbanceProfile, ProfileConfig, platform_pose
+from doggo_policy import contract
+from doggo_policy.kinematics import foot_position, motors_to_leg
+from doggo_policy.metrics import tilt_from_quaternion
+from doggo_sim.robot_model import BenchParams, RobotParams, bench_urdf, knee_angles, robot_urdf
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Rates, actuator and model settings of the simulated world."""
+
+    control_rate_hz: float = contract.CONTROL_RATE_HZ
+    physics_substeps: int = 3  #: physics steps per control period (3 -> 3.33 ms at 100 Hz)
+    kp_nm_per_rad: float = 12.0  #: link-side position gain
+    kd_nm_s_per_rad: float = 0.25  #: link-side damping gain
+    torque_limit_nm: float = contract.JOINT_TORQUE_LIMIT_NM
+    motor_strength: float = 1.0  #: scales the torque limit and gains (domain randomisation)
+    fade_in_s: float = 0.0  #: optional smooth start of sine / random disturbances [s]
+    solver_iterations: int = 40
+    #: Error reduction of joint constraints (the five-bar foot closures); contacts keep 0.2.
+    constraint_erp: float = 0.2
+    robot: RobotParams = field(default_factory=RobotParams)
+    bench: BenchParams = field(default_factory=BenchParams)
+    bench_geometry: BenchGeometry = field(default_factory=BenchGeometry)
+
+    def __post_init__(self) -> None:
+        if not (self.control_rate_hz > 0 and math.isfinite(self.control_rate_hz)):
+            raise ValueError(f"control_rate_hz must be > 0, got {self.control_rate_hz}")
+        if int(self.physics_substeps) < 1:
+            raise ValueError(f"physics_substeps must be >= 1, got {self.physics_substeps}")
+        for name in ("kp_nm_per_rad", "kd_nm_s_per_rad", "torque_limit_nm", "motor_strength"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v}")
+
+    @property
+    def control_dt(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def physics_dt(self) -> float:
+        return self.control_dt / self.physics_substeps
+
+
+@cache
+def _urdf_file(kind: str, params: RobotParams | BenchParams) -> str:
+    text = robot_urdf(params) if kind == "robot" else bench_urdf(params)  # type: ignore[arg-type]
+    fd, path = tempfile.mkstemp(prefix=f"doggo_{kind}_", suffix=".urdf")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    return path
+
+
+def _smoothstep(x: float) -> float:
+    x = min(1.0, max(0.0, x))
+    return x * x * (3.0 - 2.0 * x)
+
+
+class DoggoWorld:
+    """One PyBullet client holding the robot and the bench."""
+
+    def __init__(self, cfg: SimConfig | None = None, gui: bool = False) -> None:
+        self.cfg = cfg or SimConfig()
+        self._p = bullet_client.BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+        p = self._p
+        p.setGravity(0, 0, -9.81)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.cfg.physics_dt,
+            numSolverIterations=self.cfg.solver_iterations,
+            numSubSteps=0,
+            enableConeFriction=1,
+            erp=self.cfg.constraint_erp,
+            contactERP=0.2,
+            frictionERP=0.2,
+        )
+        self.bench = p.loadURDF(_urdf_file("bench", self.cfg.bench), useFixedBase=True)
+        self.robot = p.loadURDF(
+            _urdf_file("robot", self.cfg.robot),
+            basePosition=(0, 0, 1.0),
+            flags=pb.URDF_USE_INERTIA_FROM_FILE,
+        )
+        names = {
+            p.getJointInfo(self.robot, j)[1].decode(): j for j in range(p.getNumJoints(self.robot))
+        }
+        self.motor_ids = [names[n] for n in contract.JOINT_NAMES]
+        self.knee_ids = [names[f"{n}_knee"] for n in contract.JOINT_NAMES]
+        self.all_ids = self.motor_ids + self.knee_ids
+        # Disable PyBullet's default velocity motors: motors get explicit torques, knees are free.
+        p.setJointMotorControlArray(
+            self.robot, self.all_ids, pb.VELOCITY_CONTROL, forces=[0.0] * len(self.all_ids)
+        )
+        # Lower links of each leg: (alpha lower, beta lower); the link index equals the joint index.
+        self.leg_lower = [
+            (names[f"{leg}_alpha_knee"], names[f"{leg}_beta_knee"]) for leg in contract.LEG_NAMES
+        ]
+        L2 = self.cfg.robot.lower_link_m
+        self.constraints = []
+        # Constraint pivots are given in each link's centre-of-mass frame (mid-rod): the foot
+        # end of a lower link is L2 / 2 beyond it.
+        pivot = (L2 / 2.0, 0.0, 0.0)
+        for a, b in self.leg_lower:
+            c = p.createConstraint(
+                self.robot, a, self.robot, b, pb.JOINT_POINT2POINT, (0, 0, 0), pivot, pivot
+            )
+            p.changeConstraint(c, maxForce=500.0)
+            self.constraints.append(c)
+            p.changeDynamics(
+                self.robot,
+                a,
+                lateralFriction=self.cfg.robot.foot_friction,
+                rollingFriction=1e-4,
+                spinningFriction=1e-3,
+            )
+        bnames = {
+            p.getJointInfo(self.bench, j)[1].decode(): j for j in range(p.getNumJoints(self.bench))
+        }
+        self.bench_ids = [
+            bnames["bench_z"],
+            bnames["bench_pitch_joint"],
+            bnames["bench_roll_joint"],
+        ]
+        self.platform_link = bnames["bench_roll_joint"]
+        p.changeDynamics(self.bench, self.platform_link, lateralFriction=self.cfg.bench.friction)
+        self.profile = DisturbanceProfile(ProfileConfig(mode="off"))
+        self.frozen = False  #: hold the platform at the profile's t = 0 pose (settling)
+        self.t = 0.0
+        self.torques = np.zeros(contract.NUM_JOINTS)
+        self.targets = np.array(contract.NOMINAL_POSITIONS)
+        self._bench_prev = np.zeros(3)
+        self._bench_next = np.zeros(3)
+        self._strokes = (0.0, 0.0, 0.0)
+        self.set_motor_strength(self.cfg.motor_strength)
+        self.reset()
+
+    # ----------------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Disconnect the PyBullet client."""
+        try:
+            self._p.disconnect()
+        except pb.error:
+            pass
+
+    def set_motor_strength(self, strength: float) -> None:
+        """Scale the actuators' torque limit (domain randomisation of motor strength)."""
+        if not (math.isfinite(strength) and strength > 0):
+            raise ValueError(f"motor strength must be > 0, got {strength}")
+        self._tau_max = self.cfg.torque_limit_nm * strength
+        self._kp = self.cfg.kp_nm_per_rad
+        self._kd = self.cfg.kd_nm_s_per_rad
+
+    def set_trunk_mass(self, mass_kg: float) -> None:
+        """Change the trunk mass (inertia scaled with it)."""
+        if not (math.isfinite(mass_kg) and mass_kg > 0):
+            raise ValueError(f"trunk mass must be > 0, got {mass_kg}")
+        sx, sy, sz = self.cfg.robot.trunk_size_m
+        inertia = (
+            mass_kg * (sy * sy + sz * sz) / 12.0,
+            mass_kg * (sx * sx + sz * sz) / 12.0,
+            mass_kg * (sx * sx + sy * sy) / 12.0,
+        )
+        self._p.changeDynamics(self.robot, -1, mass=mass_kg, localInertiaDiagonal=inertia)
+
+    def set_friction(self, foot_friction: float) -> None:
+        """Set the feet's lateral friction coefficient."""
+        for a, _ in self.leg_lower:
+            self._p.changeDynamics(self.robot, a, lateralFriction=foot_friction)
+
+    # ----------------------------------------------------------------------------------------
+    def _bench_targets(self, t: float) -> np.ndarray:
+        """Platform joint targets (z, pitch, roll) at time t."""
+        strokes = self.profile.strokes(0.0 if self.frozen else t)
+        if self.profile.cfg.mode in ("sine", "random") and self.cfg.fade_in_s > 0:
+            env = _smoothstep(t / self.cfg.fade_in_s)
+            strokes = tuple(s * env for s in strokes)
+        self._strokes = strokes
+        z, roll, pitch = platform_pose(strokes, self.cfg.bench_geometry)
+        return np.array([z, pitch, roll])
+
+    def reset(
+        self,
+        profile: DisturbanceProfile | None = None,
+        joint_positions: tuple[float, ...] | list[float] | None = None,
+        frozen: bool = False,
+    ) -> None:
+        """Drop the robot onto the platform (at the profile's t = 0 pose), time zero.
+
+        With ``frozen`` the platform stays at that pose until :meth:`start_disturbance`.
+        """
+        p = self._p
+        self.frozen = frozen
+        if profile is not None:
+            self.profile = profile
+        q = list(joint_positions if joint_positions is not None else contract.NOMINAL_POSITIONS)
+        self.t = 0.0
+        bench0 = self._bench_targets(0.0)
+        for j, v in zip(self.bench_ids, bench0, strict=True):
+            p.resetJointState(self.bench, j, float(v), 0.0)
+        self._bench_prev = bench0
+        self._bench_next = bench0
+        depth = 0.0
+        for i in range(len(contract.LEG_NAMES)):
+            ma, mb = q[2 * i], q[2 * i + 1]
+            ka, kb = knee_angles(ma, mb, self.cfg.robot)
+            p.resetJointState(self.robot, self.motor_ids[2 * i], ma, 0.0)
+            p.resetJointState(self.robot, self.motor_ids[2 * i + 1], mb, 0.0)
+            p.resetJointState(self.robot, self.knee_ids[2 * i], ka, 0.0)
+            p.resetJointState(self.robot, self.knee_ids[2 * i + 1], kb, 0.0)
+            depth = max(depth, -foot_position(ma, mb)[1])
+        top = self.cfg.bench.pivot_height_m + bench0[0] + self.cfg.bench.platform_size_m[2] / 2.0
+        z0 = top + depth + self.cfg.robot.foot_radius_m + 0.002
+        p.resetBasePositionAndOrientation(self.robot, (0.0, 0.0, z0), (0.0, 0.0, 0.0, 1.0))
+        p.resetBaseVelocity(self.robot, (0, 0, 0), (0, 0, 0))
+        self.targets = np.array(q, dtype=float)
+        self.torques = np.zeros(contract.NUM_JOINTS)
+
+    def start_disturbance(self, profile: DisturbanceProfile | None = None) -> None:
+        """Start (or restart) the profile from its time zero now; the robot keeps its state."""
+        if profile is not None:
+            self.profile = profile
+        self.frozen = False
+        self.t = 0.0
+        self._bench_next = self._bench_targets(0.0)
+
+    def step(self, targets: np.ndarray | list[float] | tuple[float, ...]) -> None:
+        """Advance one control period holding the given joint targets [rad] (clamped)."""
+        tgt = np.asarray(targets, dtype=float)
+        if tgt.shape != (contract.NUM_JOINTS,):
+            raise ValueError(f"expected {contract.NUM_JOINTS} joint targets, got shape {tgt.shape}")
+        if not np.all(np.isfinite(tgt)):
+            raise ValueError(f"non-finite joint targets {tgt.tolist()}")
+        tgt = np.clip(tgt, contract.JOINT_LOWER_RAD, contract.JOINT_UPPER_RAD)
+        self.targets = tgt
+        p = self._p
+        n = self.cfg.physics_substeps
+        dt = self.cfg.physics_dt
+        self._bench_prev = self._bench_next
+        self._bench_next = self._bench_targets(self.t + self.cfg.control_dt)
+        bench_vel = (self._bench_next - self._bench_prev) / self.cfg.control_dt
+        kp, kd, lim = self._kp, self._kd, self._tau_max
+        tau_sum = np.zeros(contract.NUM_JOINTS)
+        for k in range(n):
+            frac = (k + 1) / n
+            bt = self._bench_prev + frac * (self._bench_next - self._bench_prev)
+            p.setJointMotorControlArray(
+                self.bench,
+                self.bench_ids,
+                pb.POSITION_CONTROL,
+                targetPositions=bt.tolist(),
+                targetVelocities=bench_vel.tolist(),
+                forces=[5000.0, 2000.0, 2000.0],
+                positionGains=[0.9, 0.9, 0.9],
+                velocityGains=[1.0, 1.0, 1.0],
+            )
+            states = p.getJointStates(self.robot, self.motor_ids)
+            q = np.fromiter((s[0] for s in states), float, contract.NUM_JOINTS)
+            dq = np.fromiter((s[1] for s in states), float, contract.NUM_JOINTS)
+            tau = np.clip(kp * (tgt - q) - kd * dq, -lim, lim)
+            p.setJointMotorControlArray(
+                self.robot, self.motor_ids, pb.TORQUE_CONTROL, forces=tau.tolist()
+            )
+            p.stepSimulation()
+            tau_sum += tau
+            self.t += dt
+        # Report the mean torque over the period (what a current reading filtered at the
+        # control rate shows).
+        self.torques = tau_sum / n
+
+    # ----------------------------------------------------------------------------------------
+    def joint_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions [rad], velocities [rad/s] and torques [N·m] in contract order."""
+        states = self._p.getJointStates(self.robot, self.motor_ids)
+        q = np.fromiter((s[0] for s in states), float, contract.NUM_JOINTS)
+        dq = np.fromiter((s[1] for s in states), float, contract.NUM_JOINTS)
+        return q, dq, self.torques.copy()
+
+    def trunk_pose(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+        """Trunk position [m] and orientation (x, y, z, w) in the world."""
+        pos, quat = self._p.getBasePositionAndOrientation(self.robot)
+        return pos, quat
+
+    def trunk_velocity(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """Trunk linear [m/s] and angular [rad/s] velocity in the world."""
+        return self._p.getBaseVelocity(self.robot)
+
+    def platform_state(
+        self,
+    ) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+        """Platform position, orientation (x,y,z,w), linear and angular velocity (world)."""
+        s = self._p.getLinkState(self.bench, self.platform_link, computeLinkVelocity=1)
+        return s[4], s[5], s[6], s[7]
+
+    def bench_strokes(self) -> tuple[float, float, float]:
+        """The three actuator strokes [m] commanded for the current period."""
+        return self._strokes
+
+    def tilt_robot(self) -> float:
+        """theta_z of the trunk [rad]."""
+        return tilt_from_quaternion(self.trunk_pose()[1])
+
+    def tilt_bench(self) -> float:
+        """theta_z of the platform [rad]."""
+        return tilt_from_quaternion(self._p.getLinkState(self.bench, self.platform_link)[5])
+
+    def constraint_error(self) -> float:
+        """Largest distance between the two lower-link foot points of any leg [m]."""
+        L2 = self.cfg.robot.lower_link_m
+        worst = 0.0
+        for a, b in self.leg_lower:
+            pa = self._foot_point(a, L2)
+            pb_ = self._foot_point(b, L2)
+            worst = max(worst, float(np.linalg.norm(pa - pb_)))
+        return worst
+
+    def _foot_point(self, link: int, offset: float) -> np.ndarray:
+        s = self._p.getLinkState(self.robot, link, computeForwardKinematics=1)
+        pos, orn = s[4], s[5]
+        rot = np.array(self._p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        return np.asarray(pos) + rot @ np.array([offset, 0.0, 0.0])
+
+    def feet_in_contact(self) -> int:
+        """How many feet touch the platform."""
+        contacts = self._p.getContactPoints(self.robot, self.bench)
+        links = {c[3] for c in contacts}
+        return sum(1 for a, _ in self.leg_lower if a in links)
+
+    def leg_coordinates(self) -> list[tuple[float, float]]:
+        """(theta, gamma) of each leg from the current joint positions."""
+        q, _, _ = self.joint_states()
+        return [motors_to_leg(q[2 * i], q[2 * i + 1]) for i in range(len(contract.LEG_NAMES))]
+
+    @property
+    def bullet(self) -> bullet_client.BulletClient:
+        """The underlying PyBullet client (for rendering or debugging)."""
+        return self._p

@@ -1,0 +1,157 @@
+"""DoggoBalance-v0: spaces, reward, termination, reproducibility, curriculum, errors."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from doggo_policy import contract
+from doggo_sim import ENV_ID
+from doggo_sim.curriculum import CurriculumConfig, DisturbanceCurriculum, RandomizationConfig
+from doggo_sim.env import DoggoBalanceEnv
+
+
+def test_registered_and_spaces():
+    env = gym.make(ENV_ID, delta_deg_s=80, epsilon_deg=45, disturbance="sine")
+    try:
+        obs, info = env.reset(seed=3)
+        assert obs.shape == (contract.OBSERVATION_SIZE,)
+        assert env.action_space.shape == (contract.ACTION_SIZE,)
+        assert np.allclose(np.linalg.norm(obs[contract.OBS_QUATERNION]), 1.0, atol=1e-5)
+        obs, r, term, trunc, info = env.step(env.action_space.sample())
+        for key in ("tilt_robot_rad", "tilt_bench_rad"):
+            assert math.isfinite(info[key])
+        assert r <= 1.0
+    finally:
+        env.close()
+
+
+def test_same_seed_same_trajectory():
+    def run(seed):
+        env = DoggoBalanceEnv(episode_seconds=1.0)
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        rng = np.random.default_rng(0)
+        for _ in range(60):
+            obs, *_ = env.step(rng.uniform(-1, 1, 8))
+            out.append(obs)
+        env.close()
+        return np.array(out)
+
+    a, b, c = run(5), run(5), run(6)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_termination_when_tipped():
+    env = DoggoBalanceEnv(disturbance="off", obs_noise=0, action_noise=0)
+    try:
+        env.reset(seed=0)
+        w = env.world
+        pos, _ = w.trunk_pose()
+        flipped = w.bullet.getQuaternionFromEuler((math.radians(120), 0, 0))
+        w.bullet.resetBasePositionAndOrientation(w.robot, (pos[0], pos[1], pos[2] + 0.3), flipped)
+        _, _, term, trunc, info = env.step(np.zeros(8))
+        assert term and not trunc
+        assert info["tilt_robot_rad"] >= math.pi / 2
+    finally:
+        env.close()
+
+
+def test_reward_is_eq2_without_shaping():
+    env = DoggoBalanceEnv(disturbance="off", obs_noise=0, action_noise=0)
+    try:
+        env.reset(seed=0)
+        for _ in range(20):
+            _, r, *_ = env.step(np.zeros(8))
+        # Standing still on a still platform: no orientation or position change.
+        assert r == pytest.approx(1.0, abs=1e-3)
+        _, r_move, *_ = env.step(np.ones(8))
+        assert r_move < r
+    finally:
+        env.close()
+
+
+def test_tilt_weight_shapes_reward():
+    kw = dict(disturbance="sine", obs_noise=0, action_noise=0)
+    e0, e1 = DoggoBalanceEnv(**kw), DoggoBalanceEnv(tilt_weight=10.0, **kw)
+    try:
+        e0.reset(seed=1)
+        e1.reset(seed=1)
+        for _ in range(100):
+            _, r0, *_ = e0.step(np.zeros(8))
+            _, r1, _, _, info = e1.step(np.zeros(8))
+        assert r1 == pytest.approx(r0 - 10.0 * info["tilt_robot_rad"], abs=1e-9)
+    finally:
+        e0.close()
+        e1.close()
+
+
+def test_bad_settings_raise_clear_errors():
+    with pytest.raises(ValueError, match="unknown disturbance"):
+        DoggoBalanceEnv(disturbance="earthquake")
+    with pytest.raises(ValueError, match="amplitude_m"):
+        DoggoBalanceEnv(amplitude_m=-0.01)
+    env = DoggoBalanceEnv()
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match="non-finite"):
+            env.step(np.array([np.nan] * 8))
+        with pytest.raises(ValueError, match="8 entries"):
+            env.step(np.zeros(3))
+    finally:
+        env.close()
+
+
+def test_curriculum_rises_as_policy_copes_and_is_deterministic():
+    c = DisturbanceCurriculum(CurriculumConfig(start_level=0.2), seed=4)
+    draws = [c.draw(100, 90)]
+    assert c.update(fell=False, eta_pf=0.8) == pytest.approx(0.3)
+    assert c.update(fell=False, eta_pf=0.1) == pytest.approx(0.3)
+    assert c.update(fell=True, eta_pf=None) == pytest.approx(0.1)
+    draws.append(c.draw(100, 90))
+    c2 = DisturbanceCurriculum(CurriculumConfig(start_level=0.2), seed=4)
+    again = [c2.draw(100, 90)]
+    c2.update(False, 0.8)
+    c2.update(False, 0.1)
+    c2.update(True, None)
+    again.append(c2.draw(100, 90))
+    assert draws == again
+    low = DisturbanceCurriculum(CurriculumConfig(start_level=0.0), seed=0).draw(100, 90)
+    high = DisturbanceCurriculum(CurriculumConfig(start_level=1.0), seed=0).draw(100, 90)
+    assert high.amplitude_scale > low.amplitude_scale
+
+
+def test_env_curriculum_level_reported():
+    env = DoggoBalanceEnv(curriculum=True, episode_seconds=0.2, obs_noise=0, action_noise=0)
+    try:
+        _, info = env.reset(seed=0)
+        assert info["curriculum_level"] == pytest.approx(0.2)
+    finally:
+        env.close()
+
+
+def test_domain_randomisation_changes_world():
+    env = DoggoBalanceEnv(randomization=RandomizationConfig(enabled=True), episode_seconds=0.2)
+    try:
+        env.reset(seed=0)
+        m1 = env.world.bullet.getDynamicsInfo(env.world.robot, -1)[0]
+        env.reset(seed=1)
+        m2 = env.world.bullet.getDynamicsInfo(env.world.robot, -1)[0]
+        assert m1 != m2
+        assert 2.6 <= m1 <= 3.6
+    finally:
+        env.close()
+
+
+def test_rgb_render():
+    env = DoggoBalanceEnv(render_mode="rgb_array", episode_seconds=0.1)
+    try:
+        env.reset(seed=0)
+        img = env.render()
+        assert img.shape == (240, 320, 3) and img.std() > 1
+    finally:
+        env.close()
