@@ -1,0 +1,16 @@
+# amd64 image for CI and simulation: the same set-up as a developer machine (Debian 12,
+# Python 3.11, PyPI ROS 2 Jazzy wheels from requirements.lock), headless.
+#   docker build -f docker/sim.Dockerfile -t doggo-sim .
+#   docker run --rm doggo-sim                      # main job: headless sim + bundled policy
+#   docker run --rm doggo-sim scripts/test.sh      # the test suite
+FROM python:3.11-slim-bookworm
+ENV DEBIAN_FRONTEND=noninteractive PYTHONUNBUFFERED=1
+RUN apt-get update && apt-get install -y --no-install-recommends \
+      libusb-1.0-0 libusb-1.0-0-dev build-essential git \
+    && rm -rf /var/lib/apt/lists/*
+WORKDIR /doggo
+COPY requirements.lock requirements.in ./
+RUN python -m venv .venv && .venv/bin/pip install --no-cache-dir -r requirements.lock
+COPY . .
+RUN scripts/setup.sh
+CMD ["scripts/run_main.sh"]

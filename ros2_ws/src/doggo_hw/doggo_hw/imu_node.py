@@ -1,0 +1,476 @@
+"""ROS 2 node ``imu_node``: MPU9250 over I2C -> ``/imu/data``, ``/imu/data_raw``, ``/imu/mag``.
+
+Topics (names from :func:`doggo_policy.contract.topic`, REP-145, frame ``imu_link`` by default):
+
+- ``/imu/data`` (sensor_msgs/Imu): orientation of ``imu_link`` in the world (ENU, yaw free
+  unless ``use_mag``), angular velocity [rad/s] with the start-up gyro bias removed, specific
+  force [m/s^2] (+9.81 on z at rest), all after calibration and the ``mount_rpy`` rotation.
+- ``/imu/data_raw`` (sensor_msgs/Imu): the same rates and accelerations, no orientation
+  (``orientation_covariance[0] = -1``).
+- ``/imu/mag`` (sensor_msgs/MagneticField, tesla): only when ``use_mag`` is true; with
+  ``use_mag`` false the publisher is not created at all (nothing to mistake for a reading).
+- ``/diagnostics``: one status "imu_node: MPU9250" every ``diagnostics_period_s``.
+
+Covariances (diagonal, from the ``*_stddev`` parameters): angular velocity 0.005 rad/s,
+linear acceleration 0.05 m/s^2 (noise plus calibration residual), magnetic field 1 µT,
+orientation roll/pitch 0.02 rad; yaw (0.1 rad)^2 with the magnetometer, and
+``YAW_FREE_VARIANCE`` = 1e6 rad^2 without (yaw is not observed).
+
+Parameters: ``bus`` (1), ``address`` (0x68 = 104), ``rate_hz`` (200; also sets SMPLRT_DIV),
+``frame_id`` (contract.IMU_FRAME_ID), ``mount_rpy`` ([0, 0, 0] rad: the chip's rotation in
+``imu_link``, readings are rotated by it), ``use_mag`` (false), ``calibration_file`` ("" = none;
+YAML from ``python -m doggo_hw.calibrate_imu``), ``gyro_range_dps`` (2000), ``accel_range_g``
+(8), ``bias_samples`` (200; 0 = use the calibration file's gyro bias), ``filter_gain`` (0.5),
+``retry_period_s`` (1.0), ``diagnostics_period_s`` (1.0), and ``emulate`` (""): a preset name of
+:mod:`doggo_hw.mpu9250_emulator` ("still", "tilted", "sway", "tumble", "missing") makes the
+node use the emulated bus, on wall-clock time, instead of opening ``/dev/i2c-<bus>``; so the
+node runs on a machine without the hardware:
+``python -m doggo_hw.imu_node --ros-args -p emulate:=still``.
+
+Injection: :class:`ImuNode` and :func:`run` take a ``bus_factory(config) -> SMBus-like`` (e.g.
+an emulator whose motion comes from a physics simulation).
+
+Faults: no device at start -> error logged, retried every ``retry_period_s``, ERROR on
+/diagnostics, node keeps running.  I/O error mid-run -> that sample is dropped (nothing is
+published), ERROR on /diagnostics; when the bus answers again the configuration registers are
+read back and the chip is re-initialised if they were lost (brown-out); errors lasting longer
+than ``retry_period_s`` reopen the bus.  Re-initialisation blocks the node for about 0.2 s.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, MagneticField
+
+from doggo_hw.imu_fusion import (
+    GyroBiasEstimator,
+    ImuCalibration,
+    ImuNotStillError,
+    MountRotation,
+    OrientationFilter,
+)
+from doggo_hw.mpu9250 import Mpu9250, Mpu9250Config, Mpu9250Error, SMBusLike
+from doggo_policy import contract
+from doggo_policy.ros_util import (
+    CONTROL_QOS,
+    ERROR,
+    OK,
+    STALE,
+    WARN,
+    diagnostic_status,
+    publish_diagnostics,
+)
+
+DIAGNOSTIC_NAME = "imu_node: MPU9250"
+YAW_FREE_VARIANCE = 1e6  #: rad^2, orientation yaw variance when the magnetometer is off
+YAW_MAG_STDDEV = 0.1  #: rad, yaw standard deviation with the magnetometer
+
+
+@dataclass(frozen=True)
+class ImuNodeConfig:
+    """The node's parameters (see the module docstring)."""
+
+    bus: int = 1
+    address: int = 0x68
+    rate_hz: float = 200.0
+    frame_id: str = contract.IMU_FRAME_ID
+    mount_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    use_mag: bool = False
+    calibration_file: str = ""
+    gyro_range_dps: int = 2000
+    accel_range_g: int = 8
+    emulate: str = ""
+    bias_samples: int = 200
+    filter_gain: float = 0.5
+    retry_period_s: float = 1.0
+    diagnostics_period_s: float = 1.0
+    orientation_stddev: float = 0.02
+    angular_velocity_stddev: float = 0.005
+    linear_acceleration_stddev: float = 0.05
+    magnetic_field_stddev: float = 1e-6
+
+    def driver_config(self) -> Mpu9250Config:
+        """The chip configuration for this node configuration."""
+        div = int(min(255, max(0, round(1000.0 / self.rate_hz) - 1)))
+        return Mpu9250Config(
+            address=self.address,
+            gyro_range_dps=self.gyro_range_dps,
+            accel_range_g=self.accel_range_g,
+            sample_rate_divider=div,
+            use_mag=self.use_mag,
+        )
+
+
+BusFactory = Callable[[ImuNodeConfig], SMBusLike]
+
+
+def default_bus_factory(config: ImuNodeConfig) -> SMBusLike:
+    """``smbus2.SMBus(bus)``, or the emulator preset named by ``emulate``."""
+    if config.emulate:
+        from doggo_hw.mpu9250_emulator import from_preset
+
+        t0 = time.monotonic()
+        return from_preset(
+            config.emulate, address=config.address, clock=lambda: time.monotonic() - t0
+        )
+    import smbus2
+
+    return smbus2.SMBus(config.bus)
+
+
+class ImuNode(Node):
+    """Reads the MPU9250 at ``rate_hz``, fuses, publishes (see the module docstring)."""
+
+    def __init__(self, bus_factory: BusFactory | None = None, **kwargs: object) -> None:
+        super().__init__("imu_node", **kwargs)  # type: ignore[arg-type]
+        self.cfg = self._read_parameters()
+        self._bus_factory = bus_factory or default_bus_factory
+        self._calibration = (
+            ImuCalibration.load(self.cfg.calibration_file)
+            if self.cfg.calibration_file
+            else ImuCalibration()
+        )
+        self._mount = MountRotation(self.cfg.mount_rpy)
+        self._period = 1.0 / self.cfg.rate_hz
+        self._bus: SMBusLike | None = None
+        self._driver: Mpu9250 | None = None
+        self._filter: OrientationFilter | None = None
+        self._bias_estimator = GyroBiasEstimator(max(2, self.cfg.bias_samples))
+        self._gyro_bias = self._calibration.gyro_bias.copy()
+        self.state = "disconnected"
+        self.last_error = ""
+        self._next_attempt = 0.0
+        self._io_error_since: float | None = None
+        self._last_sample_ns: int | None = None
+        self._last_publish_mono: float | None = None
+        self._last_mag: np.ndarray | None = None
+        self._last_mag_mono = 0.0
+        self._logged: tuple[str, float] = ("", 0.0)
+        self.samples_published = 0
+        self.io_errors = 0
+        self.reinitializations = 0
+        self._rate_window: list[float] = []
+
+        topic = contract.topic
+        self._pub_data = self.create_publisher(Imu, topic("imu"), CONTROL_QOS)
+        self._pub_raw = self.create_publisher(Imu, topic("imu_raw"), CONTROL_QOS)
+        self._pub_mag = (
+            self.create_publisher(MagneticField, topic("imu_mag"), CONTROL_QOS)
+            if self.cfg.use_mag
+            else None
+        )
+        self._pub_diag = self.create_publisher(DiagnosticArray, topic("diagnostics"), 10)
+        self._timer = self.create_timer(self._period, self._tick)
+        self._diag_timer = self.create_timer(self.cfg.diagnostics_period_s, self._publish_diag)
+        self.get_logger().info(
+            f"MPU9250 at {self.cfg.address:#04x} on "
+            + (f"emulated bus ({self.cfg.emulate})" if self.cfg.emulate else f"i2c-{self.cfg.bus}")
+            + f", {self.cfg.rate_hz:.0f} Hz, use_mag={self.cfg.use_mag}, frame {self.cfg.frame_id}"
+        )
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _read_parameters(self) -> ImuNodeConfig:
+        d = ImuNodeConfig()
+        p = {
+            "bus": d.bus,
+            "address": d.address,
+            "rate_hz": d.rate_hz,
+            "frame_id": d.frame_id,
+            "mount_rpy": list(d.mount_rpy),
+            "use_mag": d.use_mag,
+            "calibration_file": d.calibration_file,
+            "gyro_range_dps": d.gyro_range_dps,
+            "accel_range_g": d.accel_range_g,
+            "emulate": d.emulate,
+            "bias_samples": d.bias_samples,
+            "filter_gain": d.filter_gain,
+            "retry_period_s": d.retry_period_s,
+            "diagnostics_period_s": d.diagnostics_period_s,
+            "orientation_stddev": d.orientation_stddev,
+            "angular_velocity_stddev": d.angular_velocity_stddev,
+            "linear_acceleration_stddev": d.linear_acceleration_stddev,
+            "magnetic_field_stddev": d.magnetic_field_stddev,
+        }
+        values = {name: self.declare_parameter(name, default).value for name, default in p.items()}
+        rpy = [float(v) for v in values["mount_rpy"]]
+        if len(rpy) != 3:
+            raise ValueError(f"mount_rpy needs 3 values [roll, pitch, yaw] rad, got {rpy}")
+        values["mount_rpy"] = tuple(rpy)
+        for name in ("rate_hz", "filter_gain", "retry_period_s", "diagnostics_period_s"):
+            values[name] = float(values[name])
+        cfg = ImuNodeConfig(**values)  # type: ignore[arg-type]
+        if cfg.rate_hz <= 0:
+            raise ValueError("rate_hz must be > 0")
+        cfg.driver_config()  # validates address and ranges
+        return cfg
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _log_error(self, message: str, repeat_s: float = 10.0) -> None:
+        """Log an error when it changes, else at most every ``repeat_s``."""
+        now = time.monotonic()
+        if message != self._logged[0] or now - self._logged[1] > repeat_s:
+            self.get_logger().error(message)
+            self._logged = (message, now)
+
+    def _close_bus(self) -> None:
+        close = getattr(self._bus, "close", None)
+        if close is not None:
+            try:
+                close()
+            except OSError:
+                pass
+        self._bus = None
+        self._driver = None
+
+    def _where(self) -> str:
+        bus = f"emulated bus ({self.cfg.emulate})" if self.cfg.emulate else f"i2c-{self.cfg.bus}"
+        return f"MPU9250 {self.cfg.address:#04x} on {bus}"
+
+    # -- connection -----------------------------------------------------------------------------
+    def _connect(self, now: float) -> None:
+        self._next_attempt = now + self.cfg.retry_period_s
+        try:
+            if self._bus is None:
+                self._bus = self._bus_factory(self.cfg)
+            driver = Mpu9250(self._bus, self.cfg.driver_config())
+            driver.initialize()
+        except (OSError, Mpu9250Error) as exc:
+            self.state = "disconnected"
+            self.last_error = f"{self._where()}: {exc}"
+            self._log_error(
+                f"{self.last_error}; retrying every {self.cfg.retry_period_s:g} s"
+                + (" (device missing or not wired?)" if isinstance(exc, OSError) else "")
+            )
+            return
+        self._driver = driver
+        self._io_error_since = None
+        self._start_processing()
+        self.get_logger().info(f"{self._where()}: initialised (WHO_AM_I {driver.who_am_i:#04x})")
+
+    def _start_processing(self) -> None:
+        self._filter = OrientationFilter(
+            self.cfg.rate_hz,
+            use_mag=self.cfg.use_mag,
+            gain=self.cfg.filter_gain,
+            gyro_range_dps=self.cfg.gyro_range_dps,
+        )
+        self._last_sample_ns = None
+        self._bias_estimator.reset()
+        self.state = "bias" if self.cfg.bias_samples > 0 else "running"
+
+    def _on_io_error(self, exc: OSError, now: float) -> None:
+        self.io_errors += 1
+        if self._io_error_since is None:
+            self._io_error_since = now
+        self.state = "io_error"
+        self.last_error = f"{self._where()}: I/O error: {exc}"
+        self._log_error(f"{self.last_error}; sample dropped")
+        if now - self._io_error_since > self.cfg.retry_period_s:
+            self._close_bus()  # reopen and re-initialise from scratch
+            self._next_attempt = now + self.cfg.retry_period_s
+
+    def _recover(self, driver: Mpu9250, now: float) -> bool:
+        """After I/O errors: check the configuration, re-initialise if it was lost."""
+        bad = driver.configuration_mismatches()
+        if bad:
+            self.get_logger().warning(f"{self._where()}: configuration lost ({bad}), re-init")
+            try:
+                driver.initialize()
+            except Mpu9250Error as exc:
+                self.last_error = f"{self._where()}: re-initialisation failed: {exc}"
+                self._log_error(self.last_error)
+                self._close_bus()
+                return False
+            self.reinitializations += 1
+            self._start_processing()
+        else:
+            self.state = (
+                "bias" if not self._bias_estimator.done and self.cfg.bias_samples else "running"
+            )
+        self.get_logger().info(
+            f"{self._where()}: recovered after {now - (self._io_error_since or now):.2f} s"
+        )
+        self._io_error_since = None
+        self._last_sample_ns = None
+        return True
+
+    # -- the loop -------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if self._driver is None:
+            if now >= self._next_attempt:
+                self._connect(now)
+            return
+        driver = self._driver
+        try:
+            if self._io_error_since is not None:
+                self._recover(driver, now)
+                return  # the next tick reads with a verified configuration
+            sample = driver.read()
+            mag = driver.read_mag() if self.cfg.use_mag else None
+        except OSError as exc:
+            self._on_io_error(exc, now)
+            return
+        self._process(sample.accel, sample.gyro, mag, now)
+
+    def _process(
+        self, accel_raw: np.ndarray, gyro_raw: np.ndarray, mag_raw: np.ndarray | None, now: float
+    ) -> None:
+        cal = self._calibration
+        accel = cal.apply_accel(accel_raw)
+        if not (np.all(np.isfinite(accel)) and np.all(np.isfinite(gyro_raw))):
+            return
+        if self.state == "bias":
+            self._bias_estimator.add(gyro_raw, accel)
+            if not self._bias_estimator.done:
+                return
+            try:
+                self._gyro_bias = self._bias_estimator.estimate()
+            except ImuNotStillError as exc:
+                self.last_error = str(exc)
+                self._log_error(str(exc), repeat_s=5.0)
+                self._bias_estimator.reset()
+                return
+            self.last_error = ""
+            self.state = "running"
+            self.get_logger().info(f"gyro bias {np.round(self._gyro_bias, 5).tolist()} rad/s")
+            return
+        accel_l = self._mount.apply(accel)
+        gyro_l = self._mount.apply(gyro_raw - self._gyro_bias)
+        if mag_raw is not None:
+            self._last_mag = self._mount.apply(cal.apply_mag(mag_raw))
+            self._last_mag_mono = now
+        mag_fresh = self._last_mag is not None and now - self._last_mag_mono < 0.1
+        stamp = self.get_clock().now()
+        assert self._filter is not None
+        if self._last_sample_ns is None:
+            self._filter.initialize_from_accel(accel_l)
+            dt = self._period
+        else:
+            dt = min(
+                max((stamp.nanoseconds - self._last_sample_ns) * 1e-9, 0.1 * self._period), 0.1
+            )
+        self._last_sample_ns = stamp.nanoseconds
+        self._filter.update(gyro_l, accel_l, self._last_mag if mag_fresh else None, dt)
+        self._publish(stamp.to_msg(), gyro_l, accel_l, self._filter.quaternion)
+        if mag_raw is not None and self._pub_mag is not None:
+            self._publish_mag(stamp.to_msg(), self._last_mag)  # type: ignore[arg-type]
+        self.samples_published += 1
+        self._last_publish_mono = now
+        self._rate_window.append(now)
+        if len(self._rate_window) > 200:
+            del self._rate_window[:-200]
+
+    # -- messages -------------------------------------------------------------------------------
+    @staticmethod
+    def _diag(var: Sequence[float]) -> list[float]:
+        return [var[0], 0.0, 0.0, 0.0, var[1], 0.0, 0.0, 0.0, var[2]]
+
+    def _imu_msg(self, stamp, gyro: np.ndarray, accel: np.ndarray) -> Imu:
+        msg = Imu()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.cfg.frame_id
+        msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = map(float, gyro)
+        a = msg.linear_acceleration
+        a.x, a.y, a.z = map(float, accel)
+        msg.angular_velocity_covariance = self._diag([self.cfg.angular_velocity_stddev**2] * 3)
+        msg.linear_acceleration_covariance = self._diag(
+            [self.cfg.linear_acceleration_stddev**2] * 3
+        )
+        return msg
+
+    def _publish(self, stamp, gyro: np.ndarray, accel: np.ndarray, q: np.ndarray) -> None:
+        raw = self._imu_msg(stamp, gyro, accel)
+        raw.orientation_covariance = [-1.0] + [0.0] * 8
+        self._pub_raw.publish(raw)
+        data = self._imu_msg(stamp, gyro, accel)
+        o = data.orientation
+        o.x, o.y, o.z, o.w = map(float, q)
+        tilt_var = self.cfg.orientation_stddev**2
+        yaw_var = YAW_MAG_STDDEV**2 if self.cfg.use_mag else YAW_FREE_VARIANCE
+        data.orientation_covariance = self._diag([tilt_var, tilt_var, yaw_var])
+        self._pub_data.publish(data)
+
+    def _publish_mag(self, stamp, field: np.ndarray) -> None:
+        msg = MagneticField()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.cfg.frame_id
+        msg.magnetic_field.x, msg.magnetic_field.y, msg.magnetic_field.z = map(float, field)
+        msg.magnetic_field_covariance = self._diag([self.cfg.magnetic_field_stddev**2] * 3)
+        assert self._pub_mag is not None
+        self._pub_mag.publish(msg)
+
+    def diagnostic(self) -> tuple[int, str]:
+        """Current (level, message) of the node's diagnostic status."""
+        now = time.monotonic()
+        if self.state in ("disconnected", "io_error"):
+            return ERROR, self.last_error or "not connected"
+        if self.state == "bias":
+            msg = "estimating gyro bias: keep the robot still"
+            return WARN, f"{msg} (last attempt: {self.last_error})" if self.last_error else msg
+        stale_s = max(contract.STALE_AFTER_PERIODS * self._period, 0.05)
+        if self._last_publish_mono is None or now - self._last_publish_mono > stale_s:
+            return STALE, "no IMU sample published recently"
+        if self._driver is not None and self._driver.last_mag_overflow:
+            return WARN, "magnetometer overflow (magnetic field too strong near the IMU)"
+        return OK, "publishing"
+
+    def _publish_diag(self) -> None:
+        level, message = self.diagnostic()
+        w = self._rate_window
+        rate = (len(w) - 1) / (w[-1] - w[0]) if len(w) > 1 and w[-1] > w[0] else 0.0
+        values = {
+            "state": self.state,
+            "who_am_i": f"{self._driver.who_am_i:#04x}" if self._driver else "-",
+            "samples_published": self.samples_published,
+            "publish_rate_hz": f"{rate:.1f}",
+            "io_errors": self.io_errors,
+            "reinitializations": self.reinitializations,
+            "gyro_bias_rad_s": np.round(self._gyro_bias, 5).tolist(),
+            "mag_overflows": self._driver.mag_overflow_count if self._driver else 0,
+            "use_mag": self.cfg.use_mag,
+            "last_error": self.last_error,
+        }
+        bus = "emulated" if self.cfg.emulate else f"i2c-{self.cfg.bus}"
+        hw = f"mpu9250@{bus}:{self.cfg.address:#04x}"
+        status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values, hardware_id=hw)
+        publish_diagnostics(self, self._pub_diag, [status])
+
+    def destroy_node(self) -> None:
+        """Close the bus, then destroy the node."""
+        self._close_bus()
+        super().destroy_node()
+
+
+def run(bus_factory: BusFactory | None = None, args: Sequence[str] | None = None) -> None:
+    """Init rclpy, spin an :class:`ImuNode` with ``bus_factory`` until shutdown."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ImuNode(bus_factory)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    """Console entry point ``imu_node``."""
+    run(None, args if args is not None else sys.argv)
+
+
+if __name__ == "__main__":
+    main()

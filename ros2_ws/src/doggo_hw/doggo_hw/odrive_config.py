@@ -1,0 +1,293 @@
+"""ODrive bridge configuration (YAML) and the joint <-> motor unit conversions.
+
+Pure Python plus PyYAML: no rclpy, no odrive import, so the conversions can be used anywhere.
+
+Units: joint side rad, rad/s, N·m (link side, contract convention); motor side turns,
+turns/s, A, as the ODrive 0.5.x firmware reports them.
+
+    motor_turns = direction * joint_rad * gear_ratio / (2 pi) + zero_offset_turns
+    effort_nm   = direction * gear_ratio * MOTOR_TORQUE_CONSTANT_NM_PER_A * Iq
+
+``zero_offset_turns`` is the motor position [turns] at the contract's joint zero (upper
+links horizontal).  The V3.5 encoders are incremental and Doggo powers on in that pose, so
+the offset is 0 unless the boards are re-zeroed elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from doggo_policy import contract
+
+# ODrive 0.5.x enum values (odrive.enums), restated here only to keep this module free of
+# the odrive import; test_odrive_config checks them against odrive.enums.
+CONTROL_MODE_POSITION_CONTROL = 3
+INPUT_MODE_PASSTHROUGH = 1
+INPUT_MODE_POS_FILTER = 3
+SUPPORTED_INPUT_MODES = (INPUT_MODE_PASSTHROUGH, INPUT_MODE_POS_FILTER)
+#: Hardware ceiling of an unmodified ODrive V3.5 [A]; Doggo runs 40 A (50 A from the Teensy).
+MAX_CURRENT_LIMIT_A = 60.0
+HOLD_MODES = ("last", "nominal")
+
+_HEX = re.compile(r"^(0x)?[0-9A-Fa-f]+$")
+_TOP_KEY = "odrive"
+
+
+class ConfigError(ValueError):
+    """The ODrive configuration is invalid (the message says where and why)."""
+
+
+@dataclass(frozen=True)
+class AxisConfig:
+    """One contract joint driven by one ODrive axis."""
+
+    joint: str
+    serial: str  #: board serial number, upper-case hex without leading zeros (as odrivetool)
+    axis: int  #: 0 or 1
+    direction: int  #: +1 or -1: sign from joint angle to motor turns
+    zero_offset_turns: float  #: motor position at joint zero [turns]
+    gear_ratio: float = contract.GEAR_RATIO  #: motor turns per link turn
+
+
+@dataclass(frozen=True)
+class ODriveConfig:
+    """Everything the bridge needs; ``axes`` is in contract joint order."""
+
+    axes: tuple[AxisConfig, ...]
+    command_timeout_s: float = 0.1  #: no command for this long -> hold
+    idle_after_s: float = 1.0  #: holding for this long -> AXIS_STATE_IDLE
+    watchdog_timeout_s: float = 0.25  #: firmware watchdog (axis.config.watchdog_timeout)
+    control_mode: int = CONTROL_MODE_POSITION_CONTROL
+    input_mode: int = INPUT_MODE_PASSTHROUGH
+    current_limit_a: float = contract.MOTOR_CURRENT_LIMIT_A  #: motor.config.current_lim
+    cycle_rate_hz: float = 2.0 * contract.CONTROL_RATE_HZ  #: per-board loop rate, 0 = free
+    discovery_timeout_s: float = 3.0  #: one find_any attempt
+    reconnect_period_s: float = 1.0  #: pause between discovery attempts
+    arm_timeout_s: float = 1.0  #: wait for CLOSED_LOOP_CONTROL after requesting it
+    error_check_period_s: float = 0.5  #: full error scan period while connected
+    hold_mode: str = "last"  #: "last" command (or pose at arming) or contract "nominal"
+    serials_are_placeholders: bool = False  #: true in the shipped default file
+
+    def boards(self) -> dict[str, tuple[AxisConfig, ...]]:
+        """Serial -> its axes sorted by axis index, boards in order of first appearance."""
+        out: dict[str, list[AxisConfig]] = {}
+        for ax in self.axes:
+            out.setdefault(ax.serial, []).append(ax)
+        return {s: tuple(sorted(a, key=lambda x: x.axis)) for s, a in out.items()}
+
+    def axis_for(self, joint: str) -> AxisConfig:
+        """The AxisConfig of a contract joint."""
+        return self.axes[contract.joint_index(joint)]
+
+
+# --------------------------------------------------------------------------------------------
+# Conversions (pure)
+# --------------------------------------------------------------------------------------------
+def joint_to_motor_turns(joint_rad: float, ax: AxisConfig) -> float:
+    """Joint angle [rad] -> motor position [turns]."""
+    return ax.direction * joint_rad * ax.gear_ratio / (2.0 * math.pi) + ax.zero_offset_turns
+
+
+def motor_turns_to_joint(turns: float, ax: AxisConfig) -> float:
+    """Motor position [turns] -> joint angle [rad]."""
+    return ax.direction * (turns - ax.zero_offset_turns) * 2.0 * math.pi / ax.gear_ratio
+
+
+def motor_vel_to_joint(turns_per_s: float, ax: AxisConfig) -> float:
+    """Motor velocity [turns/s] -> joint velocity [rad/s]."""
+    return ax.direction * turns_per_s * 2.0 * math.pi / ax.gear_ratio
+
+
+def motor_current_to_joint_effort(iq_a: float, ax: AxisConfig) -> float:
+    """Measured Iq [A] -> link-side joint torque [N·m] (8.27·Iq/KV, times gear ratio)."""
+    return ax.direction * ax.gear_ratio * contract.MOTOR_TORQUE_CONSTANT_NM_PER_A * iq_a
+
+
+def normalize_serial(serial: object, where: str = "serial") -> str:
+    """Serial as odrive.find_any compares it: upper-case hex, no '0x', no leading zeros."""
+    if not isinstance(serial, str):
+        raise ConfigError(
+            f"{where}: serial must be a quoted hex string (YAML reads 2087377E3548-like values "
+            f"unquoted as numbers), got {serial!r}"
+        )
+    s = serial.strip()
+    if not _HEX.match(s):
+        raise ConfigError(f"{where}: serial {serial!r} is not a hex string")
+    return format(int(s, 16), "X")
+
+
+# --------------------------------------------------------------------------------------------
+# Parsing / validation
+# --------------------------------------------------------------------------------------------
+def _number(raw: Mapping[str, Any], key: str, default: float, where: str) -> float:
+    value = raw.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{where}.{key}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _positive(raw: Mapping[str, Any], key: str, default: float, where: str) -> float:
+    value = _number(raw, key, default, where)
+    if value <= 0.0:
+        raise ConfigError(f"{where}.{key}: must be > 0, got {value}")
+    return value
+
+
+def _parse_axis(joint: str, raw: object) -> AxisConfig:
+    where = f"odrive.joints.{joint}"
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{where}: expected a mapping, got {raw!r}")
+    unknown = set(raw) - {"serial", "axis", "direction", "zero_offset_turns", "gear_ratio"}
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {sorted(unknown)}")
+    for key in ("serial", "axis", "direction"):
+        if key not in raw:
+            raise ConfigError(f"{where}: missing '{key}'")
+    axis = raw["axis"]
+    if isinstance(axis, bool) or axis not in (0, 1):
+        raise ConfigError(f"{where}.axis: must be 0 or 1, got {axis!r}")
+    direction = raw["direction"]
+    if isinstance(direction, bool) or direction not in (1, -1):
+        raise ConfigError(f"{where}.direction: must be +1 or -1, got {direction!r}")
+    return AxisConfig(
+        joint=joint,
+        serial=normalize_serial(raw["serial"], f"{where}.serial"),
+        axis=int(axis),
+        direction=int(direction),
+        zero_offset_turns=_number(raw, "zero_offset_turns", 0.0, where),
+        gear_ratio=_positive(raw, "gear_ratio", contract.GEAR_RATIO, where),
+    )
+
+
+def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
+    """Validate a loaded YAML document (top-level key ``odrive``) into an ODriveConfig."""
+    if not isinstance(data, Mapping) or _TOP_KEY not in data:
+        raise ConfigError(f"the configuration needs a top-level '{_TOP_KEY}:' mapping")
+    raw = data[_TOP_KEY]
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"'{_TOP_KEY}' must be a mapping")
+    where = _TOP_KEY
+    defaults = ODriveConfig(axes=())
+    known = set(ODriveConfig.__dataclass_fields__) - {"axes"} | {"joints"}
+    unknown = set(raw) - known
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
+
+    joints = raw.get("joints")
+    if not isinstance(joints, Mapping):
+        raise ConfigError(f"{where}.joints: expected a mapping joint name -> axis settings")
+    extra = [j for j in joints if j not in contract.JOINT_NAMES]
+    if extra:
+        raise ConfigError(
+            f"{where}.joints: {extra} are not contract joints {list(contract.JOINT_NAMES)}"
+        )
+    missing = [j for j in contract.JOINT_NAMES if j not in joints]
+    if missing:
+        raise ConfigError(f"{where}.joints: contract joints {missing} are not mapped")
+    axes = tuple(_parse_axis(j, joints[j]) for j in contract.JOINT_NAMES)
+    seen: dict[tuple[str, int], str] = {}
+    for ax in axes:
+        key = (ax.serial, ax.axis)
+        if key in seen:
+            raise ConfigError(
+                f"{where}.joints: {seen[key]} and {ax.joint} both use board {ax.serial} "
+                f"axis{ax.axis}"
+            )
+        seen[key] = ax.joint
+
+    control_mode = raw.get("control_mode", defaults.control_mode)
+    if control_mode != CONTROL_MODE_POSITION_CONTROL:
+        raise ConfigError(
+            f"{where}.control_mode: only CONTROL_MODE_POSITION_CONTROL "
+            f"({CONTROL_MODE_POSITION_CONTROL}) is supported, got {control_mode!r}"
+        )
+    input_mode = raw.get("input_mode", defaults.input_mode)
+    if input_mode not in SUPPORTED_INPUT_MODES or isinstance(input_mode, bool):
+        raise ConfigError(
+            f"{where}.input_mode: must be PASSTHROUGH ({INPUT_MODE_PASSTHROUGH}) or "
+            f"POS_FILTER ({INPUT_MODE_POS_FILTER}), got {input_mode!r}"
+        )
+    current = _positive(raw, "current_limit_a", defaults.current_limit_a, where)
+    if current > MAX_CURRENT_LIMIT_A:
+        raise ConfigError(f"{where}.current_limit_a: {current} A exceeds {MAX_CURRENT_LIMIT_A} A")
+    hold_mode = raw.get("hold_mode", defaults.hold_mode)
+    if hold_mode not in HOLD_MODES:
+        raise ConfigError(f"{where}.hold_mode: must be one of {HOLD_MODES}, got {hold_mode!r}")
+    cycle = _number(raw, "cycle_rate_hz", defaults.cycle_rate_hz, where)
+    if cycle < 0.0:
+        raise ConfigError(f"{where}.cycle_rate_hz: must be >= 0 (0 = unthrottled), got {cycle}")
+    placeholders = raw.get("serials_are_placeholders", False)
+    if not isinstance(placeholders, bool):
+        raise ConfigError(f"{where}.serials_are_placeholders: expected true/false")
+
+    def pos(key: str) -> float:
+        return _positive(raw, key, getattr(defaults, key), where)
+
+    return ODriveConfig(
+        axes=axes,
+        command_timeout_s=pos("command_timeout_s"),
+        idle_after_s=pos("idle_after_s"),
+        watchdog_timeout_s=pos("watchdog_timeout_s"),
+        control_mode=int(control_mode),
+        input_mode=int(input_mode),
+        current_limit_a=current,
+        cycle_rate_hz=cycle,
+        discovery_timeout_s=pos("discovery_timeout_s"),
+        reconnect_period_s=pos("reconnect_period_s"),
+        arm_timeout_s=pos("arm_timeout_s"),
+        error_check_period_s=pos("error_check_period_s"),
+        hold_mode=str(hold_mode),
+        serials_are_placeholders=placeholders,
+    )
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate mapping keys (PyYAML silently keeps the last)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise ConfigError(f"duplicate key {key!r} (line {key_node.start_mark.line + 1})")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def parse_yaml(text: str) -> ODriveConfig:
+    """Validate a YAML document (duplicate keys are errors)."""
+    return parse_config(yaml.load(text, Loader=_UniqueKeyLoader))
+
+
+def load_config(path: str | Path) -> ODriveConfig:
+    """Read and validate a YAML file (ConfigError names the file on failure)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
+    except (OSError, yaml.YAMLError, ConfigError) as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from exc
+    try:
+        return parse_config(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def default_config_path() -> Path:
+    """The installed share/doggo_hw/config/odrive.yaml, else the source tree's copy."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        installed = Path(get_package_share_directory("doggo_hw")) / "config" / "odrive.yaml"
+        if installed.is_file():
+            return installed
+    except Exception:  # PackageNotFoundError or no ament index at all
+        pass
+    return Path(__file__).resolve().parents[1] / "config" / "odrive.yaml"

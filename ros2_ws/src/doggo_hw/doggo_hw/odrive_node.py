@@ -1,0 +1,205 @@
+"""rclpy node ``odrive_node``: the 8 Doggo joints on 4 ODrive V3.5 boards.
+
+Publishes ``/joint_states`` (contract joints by name: rad, rad/s, N·m link side; NaN for a
+board that is not being read) and ``/diagnostics`` (one status per board: state, decoded
+errors, achieved cycle rate).  Subscribes ``/joint_commands`` (sensor_msgs/JointState
+position targets by name: a message missing a contract joint or holding a non-finite
+position is rejected whole; values are clamped to the contract limits).  Service
+``~/clear_errors`` (std_srvs/Trigger) clears the errors of faulted boards and re-arms them.
+
+Parameters:
+  ``config`` (str): ODrive YAML; default the installed ``share/doggo_hw/config/odrive.yaml``
+      (ament index) or the source tree's copy.
+  ``publish_rate_hz`` (float): /joint_states rate, default ``contract.CONTROL_RATE_HZ``.
+  ``emulate`` (bool, default false): use emulated boards (doggo_hw.odrive_emulator) with the
+      config's serials instead of USB, so the node runs without hardware.
+  ``emulate_latency_s`` (float, default 0.0003): per-access latency of the emulated boards.
+  ``diagnostics_rate_hz`` (float, default 1.0).
+
+From Python, :func:`create_node` takes any finder (e.g. an ``EmulatedRig`` whose boards are
+backed by a physics simulator).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from doggo_hw.odrive_bridge import BoardState, BoardStatus, Finder, ODriveBridge, usb_finder
+from doggo_hw.odrive_config import ODriveConfig, default_config_path, load_config
+from doggo_hw.odrive_emulator import EmulatedRig
+from doggo_policy import contract
+from doggo_policy.ros_util import (
+    CONTROL_QOS,
+    ERROR,
+    OK,
+    WARN,
+    diagnostic_status,
+    joint_state_by_name,
+    publish_diagnostics,
+)
+
+_LEVEL = {
+    BoardState.ACTIVE: OK,
+    BoardState.HOLD: WARN,
+    BoardState.IDLE: WARN,
+    BoardState.SEARCHING: ERROR,
+    BoardState.FAULT: ERROR,
+    BoardState.STOPPED: WARN,
+}
+
+
+def command_from_joint_state(msg: JointState) -> tuple[list[float] | None, str]:
+    """Contract-order position targets from a JointState, or (None, why it is rejected)."""
+    values = joint_state_by_name(msg, contract.JOINT_NAMES)
+    if values is None:
+        missing = [j for j in contract.JOINT_NAMES if j not in msg.name]
+        return None, f"missing joints {missing}"
+    positions = values[0]
+    bad = [j for j, p in zip(contract.JOINT_NAMES, positions, strict=True) if not math.isfinite(p)]
+    if bad:
+        return None, f"non-finite or absent positions for {bad}"
+    return list(positions), ""
+
+
+def board_diagnostic(st: BoardStatus, leg_names: Sequence[str]):
+    """DiagnosticStatus of one board."""
+    values = {
+        "state": st.state.value,
+        "reason": st.reason,
+        "connected": st.connected,
+        "errors": "; ".join(st.errors) or "none",
+        "cycle_rate_hz": f"{st.cycle_rate_hz:.1f}",
+        "io_time_ms": f"{st.io_time_ms:.2f}",
+        "cycles": st.cycles,
+        "reconnects": st.reconnects,
+        "joints": ",".join(st.joints),
+    }
+    message = st.state.value + (f": {st.errors[0]}" if st.errors else f" ({st.reason})")
+    legs = "/".join(leg_names)
+    return diagnostic_status(
+        f"odrive_node: ODrive {st.serial} ({legs})",
+        _LEVEL[st.state],
+        message,
+        values,
+        hardware_id=st.serial,
+    )
+
+
+class ODriveNode(Node):
+    """The ROS face of :class:`~doggo_hw.odrive_bridge.ODriveBridge`."""
+
+    def __init__(self, finder: Finder | None = None, **node_kwargs) -> None:
+        super().__init__("odrive_node", **node_kwargs)
+        self.declare_parameter("config", "")
+        self.declare_parameter("publish_rate_hz", contract.CONTROL_RATE_HZ)
+        self.declare_parameter("emulate", False)
+        self.declare_parameter("emulate_latency_s", 0.0003)
+        self.declare_parameter("diagnostics_rate_hz", 1.0)
+        path = self.get_parameter("config").value or str(default_config_path())
+        self.config: ODriveConfig = load_config(path)
+        self.rig: EmulatedRig | None = None
+        if finder is None:
+            if self.get_parameter("emulate").value:
+                self.rig = EmulatedRig(
+                    self.config.boards().keys(),
+                    latency_s=float(self.get_parameter("emulate_latency_s").value),
+                )
+                finder = self.rig.finder
+                self.get_logger().info("emulate:=true: using emulated ODrive boards")
+            else:
+                finder = usb_finder
+                if self.config.serials_are_placeholders:
+                    self.get_logger().warning(
+                        f"{path} still has placeholder serials: no real board will match"
+                    )
+        self.get_logger().info(f"ODrive config {path}: boards {list(self.config.boards())}")
+        self.rejected = 0
+        self.bridge = ODriveBridge(self.config, finder, logger=self.get_logger())
+        self.state_pub = self.create_publisher(
+            JointState, contract.topic("joint_states"), CONTROL_QOS
+        )
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
+        self.create_subscription(
+            JointState, contract.topic("joint_commands"), self._on_command, CONTROL_QOS
+        )
+        self.create_service(Trigger, "~/clear_errors", self._on_clear_errors)
+        rate = float(self.get_parameter("publish_rate_hz").value)
+        self.create_timer(1.0 / rate, self._publish_states)
+        diag_rate = float(self.get_parameter("diagnostics_rate_hz").value)
+        self.create_timer(1.0 / diag_rate, self._publish_diagnostics)
+        self._legs = {
+            s: sorted({a.joint.rsplit("_", 1)[0] for a in axes})
+            for s, axes in self.config.boards().items()
+        }
+        self.bridge.start()
+
+    def _on_command(self, msg: JointState) -> None:
+        targets, why = command_from_joint_state(msg)
+        if targets is None:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected /joint_commands: {why}", throttle_duration_sec=1.0)
+            return
+        self.bridge.set_targets(targets)
+
+    def _publish_states(self) -> None:
+        pos, vel, eff = self.bridge.feedback()
+        msg = JointState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = list(contract.JOINT_NAMES)
+        msg.position, msg.velocity, msg.effort = pos, vel, eff
+        self.state_pub.publish(msg)
+
+    def _publish_diagnostics(self) -> None:
+        statuses = [board_diagnostic(st, self._legs[st.serial]) for st in self.bridge.status()]
+        statuses.append(
+            diagnostic_status(
+                "odrive_node: commands",
+                OK,
+                f"{self.rejected} rejected",
+                {"rejected": self.rejected},
+            )
+        )
+        publish_diagnostics(self, self.diag_pub, statuses)
+
+    def _on_clear_errors(self, request: Trigger.Request, response: Trigger.Response):
+        result = self.bridge.clear_errors()
+        response.success = all(v != BoardState.FAULT.value for v in result.values())
+        response.message = (
+            ", ".join(f"{s}: {v}" for s, v in result.items()) if result else "no board in fault"
+        )
+        return response
+
+    def destroy_node(self) -> None:
+        """Idle every axis, then destroy the node."""
+        self.bridge.stop()
+        super().destroy_node()
+
+
+def create_node(finder: Finder | None = None, **node_kwargs) -> ODriveNode:
+    """Build the node with a given finder (None: USB, or emulated with ``emulate:=true``)."""
+    return ODriveNode(finder, **node_kwargs)
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point ``odrive_node``."""
+    rclpy.init(args=args)
+    node = create_node()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

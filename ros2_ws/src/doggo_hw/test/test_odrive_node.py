@@ -1,0 +1,199 @@
+"""odrive_node: command parsing, and the node over DDS with emulated boards."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from odrive import enums
+from sensor_msgs.msg import JointState
+
+from doggo_hw.odrive_config import default_config_path
+from doggo_hw.odrive_node import command_from_joint_state
+from doggo_policy import contract
+
+PKG = Path(__file__).resolve().parents[1]
+FAST = {
+    "command_timeout_s": 0.2,
+    "idle_after_s": 2.0,
+    "watchdog_timeout_s": 0.2,
+    "discovery_timeout_s": 0.5,
+    "reconnect_period_s": 0.1,
+}
+
+
+def _msg(names, positions) -> JointState:
+    m = JointState()
+    m.name = list(names)
+    m.position = [float(p) for p in positions]
+    return m
+
+
+def test_command_parsing_by_name_rejects_missing_and_nan() -> None:
+    names = list(reversed(contract.JOINT_NAMES))
+    values = [0.1 * i for i in range(8)]
+    targets, why = command_from_joint_state(_msg(names, values))
+    assert why == ""
+    assert targets == list(reversed(values))  # mapped by name, not by order
+    targets, why = command_from_joint_state(_msg(names[:-1], values[:-1]))
+    assert targets is None and contract.JOINT_NAMES[0] in why
+    bad = list(values)
+    bad[2] = math.nan
+    targets, why = command_from_joint_state(_msg(names, bad))
+    assert targets is None and names[2] in why
+    targets, why = command_from_joint_state(_msg(names, []))  # names but no positions
+    assert targets is None
+
+
+def _fast_config(tmp_path: Path) -> Path:
+    doc = yaml.safe_load(default_config_path().read_text())
+    doc["odrive"].update(FAST)
+    path = tmp_path / "odrive_fast.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def _spin_until(executor, pred, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        executor.spin_once(timeout_sec=0.02)
+
+
+def test_node_over_dds_follows_commands(ros_domain: int, tmp_path: Path) -> None:
+    """``odrive_node`` (main(), emulate:=true) in its own process: commands in, states out."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    from doggo_policy.ros_util import CONTROL_QOS
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(PKG), str(PKG.parent / "doggo_policy"), env.get("PYTHONPATH", "")]
+    )
+    cmd = [
+        sys.executable,
+        "-m",
+        "doggo_hw.odrive_node",
+        "--ros-args",
+        "-p",
+        "emulate:=true",
+        "-p",
+        f"config:={_fast_config(tmp_path)}",
+    ]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node("odrive_node_test", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        states: list[JointState] = []
+        diags: list[DiagnosticArray] = []
+        node.create_subscription(
+            JointState, contract.topic("joint_states"), states.append, CONTROL_QOS
+        )
+        node.create_subscription(DiagnosticArray, contract.topic("diagnostics"), diags.append, 10)
+        pub = node.create_publisher(JointState, contract.topic("joint_commands"), CONTROL_QOS)
+        _spin_until(ex, lambda: pub.get_subscription_count() > 0 and states, 20.0, "node up")
+        assert list(states[-1].name) == list(contract.JOINT_NAMES)
+        target = [0.4, -0.3, 0.2, -0.1, 0.0, 0.1, 0.3, -0.4]
+        names = list(contract.JOINT_NAMES)
+
+        def near() -> bool:
+            pub.publish(_msg(names, target))
+            pos = list(states[-1].position)
+            return (
+                all(math.isfinite(p) for p in pos)
+                and max(abs(p - t) for p, t in zip(pos, target, strict=True)) < 0.01
+            )
+
+        _spin_until(ex, near, 5.0, "/joint_states to follow /joint_commands")
+        n_diag = len(diags)
+
+        def new_diagnostics() -> bool:
+            pub.publish(_msg(names, target))  # keep the boards active meanwhile
+            return len(diags) > n_diag
+
+        _spin_until(ex, new_diagnostics, 3.0, "diagnostics")
+        boards = [s for s in diags[-1].status if "ODrive" in s.name]
+        assert len(boards) == 4
+        for st in boards:
+            values = {kv.key: kv.value for kv in st.values}
+            assert values["state"] == "active", values
+            assert float(values["cycle_rate_hz"]) > 0.0
+            print(f"{st.name}: {values['cycle_rate_hz']} Hz, io {values['io_time_ms']} ms")
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, _ = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    text = out.decode(errors="replace")
+    assert proc.returncode == 0, text
+    assert "emulated ODrive boards" in text
+
+
+def test_clear_errors_service_with_injected_finder(ros_domain: int, tmp_path: Path) -> None:
+    """create_node(finder) in-process: an injected fault shows in /diagnostics, then
+    ~/clear_errors re-arms the board; destroy_node idles every axis."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    from doggo_hw.odrive_bridge import BoardState
+    from doggo_hw.odrive_config import load_config
+    from doggo_hw.odrive_emulator import EmulatedRig
+    from doggo_hw.odrive_node import create_node
+
+    path = _fast_config(tmp_path)
+    rig = EmulatedRig(load_config(path).boards())
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = create_node(
+            rig.finder, context=ctx, parameter_overrides=[Parameter("config", value=str(path))]
+        )
+        client_node = rclpy.create_node("clear_client", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(client_node)
+        bridge = node.bridge
+        _spin_until(
+            ex, lambda: all(s.state == BoardState.HOLD for s in bridge.status()), 5.0, "armed"
+        )
+        board = rig.boards[bridge.workers[2].serial]
+        board.inject_error(0, axis_error=enums.AXIS_ERROR_OVER_TEMP)
+        _spin_until(ex, lambda: bridge.status()[2].state == BoardState.FAULT, 2.0, "fault")
+        client = client_node.create_client(Trigger, "/odrive_node/clear_errors")
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(Trigger.Request())
+        _spin_until(ex, future.done, 5.0, "service reply")
+        assert future.result().success, future.result().message
+        assert bridge.status()[2].state == BoardState.HOLD
+        assert board.snapshot(0)["current_state"] == enums.AXIS_STATE_CLOSED_LOOP_CONTROL
+        node.destroy_node()
+        assert all(
+            b.snapshot(a)["current_state"] == enums.AXIS_STATE_IDLE
+            for b in rig.boards.values()
+            for a in (0, 1)
+        )
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-q"]))
