@@ -63,7 +63,7 @@ NOMINAL_POSITIONS: tuple[float, ...] = tuple(
     _NOMINAL_M if motor == "alpha" else -_NOMINAL_M for _ in LEG_NAMES for motor in MOTOR_NAMES
 )
 #: phi of Eq. 3 [rad]: a policy action a in [-1, 1] maps to target = nominal + phi * a.
-ACTION_SCALE_RAD: tuple[float, ...] = (0.5,) * NUM_JOINTS
+ACTION_SCALE_RAD: tuple[float, ...] = (0.35,) * NUM_JOINTS
 #: Hard joint limits [rad] every command is clamped to (keeps the five-bar valid:
 #: gamma stays inside (0.37, 2.77) rad, the leg between 0.075 and 0.243 m).
 JOINT_LOWER_RAD: tuple[float, ...] = (-1.2,) * NUM_JOINTS

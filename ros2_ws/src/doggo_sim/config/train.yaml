@@ -9,13 +9,16 @@ env:
   obs_noise: 0.05
   action_noise: 0.05
   reward_k: 0.01
-  tilt_weight: 10.0
+  tilt_weight: 3.0
+  action_rate_weight: 0.02
+  drift_weight: 2.0
   curriculum: true
 sac:
   learning_rate: 0.0003
   batch_size: 256
   gamma: 0.98
-  learning_starts: 2000
+  learning_starts: 500
+  ent_coef: auto_0.1
   net_arch: [256, 256]
 eval:
   every_steps: 10000

@@ -5,7 +5,9 @@ quaternion with yaw removed).  Action: 8 numbers in [-1, 1]; joint targets are
 ``nominal + phi * a`` (paper Eq. 3 with the stand pose as offset).  Reward: paper Eq. 2,
 ``r = 1 - ||o_b - o_b'|| - k ||p_b - p_b'||`` with k = 0.01 (Euler angles and position of the
 trunk before / after the action), plus two optional shaping terms of ours that are zero by
-default: ``- tilt_weight * theta_z`` and ``- action_rate_weight * ||a - a_prev||^2``.
+default: ``- tilt_weight * theta_z``, ``- action_rate_weight * ||a - a_prev||^2`` and
+``- drift_weight * d`` (d: horizontal distance of the trunk from the platform centre, m; a
+policy that shuffles its feet walks off the bench).
 The episode terminates when theta_z of the robot >= pi/2 and is truncated after
 ``episode_seconds``.  Noise: multiplicative Gaussian ``obs_noise`` on observations and additive
 ``action_noise`` on actions (5 % each by default, as in the paper).
@@ -23,7 +25,8 @@ import numpy as np
 
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M, MODES, DisturbanceProfile, ProfileConfig
 from doggo_policy import contract
-from doggo_policy.orientation import from_rpy, multiply, normalize, remove_yaw, to_rpy
+from doggo_policy.observation import build_observation
+from doggo_policy.orientation import from_rpy, multiply, normalize, to_rpy
 from doggo_sim.curriculum import (
     CurriculumConfig,
     DisturbanceCurriculum,
@@ -37,16 +40,8 @@ _LOWER = np.array(contract.JOINT_LOWER_RAD)
 _UPPER = np.array(contract.JOINT_UPPER_RAD)
 
 
-def observation_vector(
-    q: np.ndarray, dq: np.ndarray, tau: np.ndarray, quat: tuple[float, ...]
-) -> np.ndarray:
-    """The contract's 28-number observation (yaw removed from the quaternion)."""
-    obs = np.empty(contract.OBSERVATION_SIZE, dtype=np.float64)
-    obs[contract.OBS_POSITION] = q
-    obs[contract.OBS_VELOCITY] = dq
-    obs[contract.OBS_EFFORT] = tau
-    obs[contract.OBS_QUATERNION] = remove_yaw(quat)
-    return obs
+#: The env observes through the balance node's own observation builder.
+observation_vector = build_observation
 
 
 class DoggoBalanceEnv(gym.Env):
@@ -71,6 +66,7 @@ class DoggoBalanceEnv(gym.Env):
         reward_k: float = 0.01,
         tilt_weight: float = 0.0,
         action_rate_weight: float = 0.0,
+        drift_weight: float = 0.0,
         curriculum: bool = False,
         curriculum_config: CurriculumConfig | None = None,
         randomization: RandomizationConfig | None = None,
@@ -112,6 +108,7 @@ class DoggoBalanceEnv(gym.Env):
         self.reward_k = reward_k
         self.tilt_weight = tilt_weight
         self.action_rate_weight = action_rate_weight
+        self.drift_weight = drift_weight
         self.randomization = randomization or RandomizationConfig()
         self.trunk_mass_kg = trunk_mass_kg
         self.velocity_scale = velocity_scale
@@ -144,7 +141,7 @@ class DoggoBalanceEnv(gym.Env):
         if self.obs_noise > 0:
             obs = obs * (1.0 + self.obs_noise * self._rng.standard_normal(obs.shape))
             obs[contract.OBS_QUATERNION] = normalize(obs[contract.OBS_QUATERNION])
-        return obs
+        return obs.astype(np.float32)
 
     def _observe(self) -> np.ndarray:
         self._obs_queue.append(self._measure())
@@ -255,6 +252,8 @@ class DoggoBalanceEnv(gym.Env):
             reward -= self.tilt_weight * tilt
         if self.action_rate_weight:
             reward -= self.action_rate_weight * float(np.sum((a - self._prev_action) ** 2))
+        if self.drift_weight:
+            reward -= self.drift_weight * math.hypot(pos1[0], pos1[1])
         self._prev_action = a
         terminated = tilt >= math.pi / 2
         truncated = self._step >= self.episode_steps

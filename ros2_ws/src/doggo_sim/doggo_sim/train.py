@@ -47,8 +47,9 @@ DEFAULTS: dict[str, Any] = {
         "obs_noise": 0.05,
         "action_noise": 0.05,
         "reward_k": 0.01,
-        "tilt_weight": 10.0,
+        "tilt_weight": 3.0,
         "action_rate_weight": 0.0,
+        "drift_weight": 0.0,
         "curriculum": True,
     },
     "curriculum": {},
@@ -56,14 +57,15 @@ DEFAULTS: dict[str, Any] = {
     "sac": {
         "learning_rate": 0.0003,
         "buffer_size": 300_000,
-        "learning_starts": 2_000,
+        "learning_starts": 500,
         "batch_size": 256,
         "tau": 0.005,
         "gamma": 0.98,
         "train_freq": 1,
         "gradient_steps": 1,
-        "ent_coef": "auto",
+        "ent_coef": "auto_0.1",
         "net_arch": [256, 256],
+        "initial_log_std": -2.0,
     },
     "eval": {"every_steps": 10_000, "episodes": 2, "seconds": 10.0},
     "checkpoint_every_steps": 25_000,
@@ -279,6 +281,7 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
     env = Monitor(make_env(cfg))
     sac = dict(cfg["sac"])
     net_arch = list(sac.pop("net_arch"))
+    initial_log_std = float(sac.pop("initial_log_std"))
     ck = run_dir / "checkpoints" / "latest_model.zip"
     if resume and ck.exists():
         model = SAC.load(ck, env=env, tensorboard_log=str(run_dir / "tb"))
@@ -295,6 +298,14 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
             device="cpu",
             **sac,
         )
+        # Calm first exploration: start the Gaussian head at std = exp(initial_log_std)
+        # around the stand pose instead of SB3's std ~ 1 (tanh-saturated jumps that only
+        # teach the robot to fall).
+        with torch.no_grad():
+            model.actor.log_std.bias.fill_(initial_log_std)
+            model.actor.log_std.weight.mul_(0.1)
+            model.actor.mu.weight.mul_(0.1)
+            model.actor.mu.bias.zero_()
         reset = True
     start = time.time()
     cb = TrainingMonitor(cfg, run_dir, start, quiet)

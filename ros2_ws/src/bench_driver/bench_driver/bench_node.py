@@ -1,0 +1,375 @@
+"""ROS 2 node ``bench_node``: drives the vibration bench's Arduino Due over USB serial.
+
+Streams setpoints from :class:`profiles.DisturbanceProfile` at ``setpoint_rate_hz``, publishes
+``/bench/joint_states`` and ``/bench/imu`` (Gyro B) from the Due's telemetry and
+``/diagnostics`` (link state and counters).  Services ``~/home``, ``~/stop``, ``~/start``.
+With ``emulate:=true`` an in-process pty emulator of the Due (:mod:`due_emulator`) stands in
+for the hardware and ``port`` is ignored.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import Trigger
+
+from bench_driver import profiles
+from bench_driver import protocol as proto
+from bench_driver.link import BenchLink, Telemetry, check_baud
+from doggo_policy import contract
+from doggo_policy.ros_util import (
+    CONTROL_QOS,
+    ERROR,
+    OK,
+    WARN,
+    diagnostic_status,
+    publish_diagnostics,
+)
+
+#: Node parameter -> ProfileConfig field.
+PROFILE_PARAMS: dict[str, str] = {
+    "disturbance": "mode",
+    "delta_deg_s": "delta_deg_s",
+    "epsilon_deg": "epsilon_deg",
+    "amplitude_m": "amplitude_m",
+    "ramp_rate_deg_s": "ramp_rate_deg_s",
+    "ramp_limit_deg": "ramp_limit_deg",
+    "ramp_axis_deg": "ramp_axis_deg",
+    "random_tilt_deg": "random_tilt_deg",
+    "noise_m": "noise_m",
+    "seed": "seed",
+}
+#: Parameters fixed at start-up (changing them needs a restart).
+READ_ONLY = (
+    "port",
+    "baud",
+    "emulate",
+    "setpoint_rate_hz",
+    "hinge_radius_m",
+    "orientation_stddev_rad",
+    "gyro_stddev_rad_s",
+    "accel_stddev_m_s2",
+)
+
+
+def quaternion_from_roll_pitch(roll: float, pitch: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of R = Ry(pitch) Rx(roll), the convention of profiles.platform_pose."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    return (cp * sr, sp * cr, -sp * sr, cp * cr)
+
+
+def smoothstep(x: float) -> float:
+    """0 -> 1 with zero slope at both ends."""
+    x = min(1.0, max(0.0, x))
+    return x * x * (3.0 - 2.0 * x)
+
+
+class SetpointGenerator:
+    """Profile strokes with a smooth fade-in from the start position and cross-fades."""
+
+    def __init__(self, cfg: profiles.ProfileConfig, fade_s: float) -> None:
+        self.profile = profiles.DisturbanceProfile(cfg)
+        self.fade_s = fade_s
+        self._old: profiles.DisturbanceProfile | None = None
+        self._change_t = 0.0
+        self._start_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def restart(self, start_pos: Sequence[float]) -> None:
+        """The bench (re)entered RUNNING at ``start_pos``: fade in from there at t = 0."""
+        self._start_pos = tuple(start_pos)  # type: ignore[assignment]
+        self._old = None
+
+    def change(self, cfg: profiles.ProfileConfig, t: float) -> None:
+        """Switch to a new profile at profile time ``t`` (cross-fade over ``fade_s``)."""
+        self._old, self._change_t = self.profile, t
+        self.profile = profiles.DisturbanceProfile(cfg)
+
+    def strokes(self, t: float) -> tuple[float, float, float]:
+        """Strokes [m] at profile time ``t`` [s] since the bench started running."""
+        new = self.profile.strokes(t)
+        fade = self.fade_s
+        if self._old is not None:
+            w = smoothstep((t - self._change_t) / fade) if fade > 0 else 1.0
+            old = self._old.strokes(t)
+            new = tuple((1 - w) * o + w * n for o, n in zip(old, new, strict=True))  # type: ignore[assignment]
+            if w >= 1.0:
+                self._old = None
+        w0 = smoothstep(t / fade) if fade > 0 else 1.0
+        return tuple(  # type: ignore[return-value]
+            (1 - w0) * s + w0 * n for s, n in zip(self._start_pos, new, strict=True)
+        )
+
+
+class BenchNode(Node):
+    """rclpy node around :class:`BenchLink`."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("bench_node", **kwargs)  # type: ignore[arg-type]
+        d = profiles.ProfileConfig()
+        declare = self.declare_parameter
+        declare("port", "/dev/ttyACM0", ParameterDescriptor(description="Due serial port"))
+        declare("baud", 115200, ParameterDescriptor(description="never 1200 (erases the Due)"))
+        declare("emulate", False, ParameterDescriptor(description="in-process pty Due emulator"))
+        declare("setpoint_rate_hz", 100.0)
+        declare("hinge_radius_m", d.geometry.hinge_radius_m)
+        for pname, fname in PROFILE_PARAMS.items():
+            declare(pname, getattr(d, fname))
+        declare("fade_s", 1.0)
+        declare("auto_start", True)
+        declare("auto_home", True)
+        declare("resume_after_reconnect", False)
+        declare("reconnect_period_s", 0.5)
+        declare("diagnostics_period_s", 1.0)
+        declare("orientation_stddev_rad", 0.002)
+        declare("gyro_stddev_rad_s", 0.0017)
+        declare("accel_stddev_m_s2", 0.03)
+        declare("emulator_homing_s", 0.5)
+
+        gp = self.get_parameter
+        try:
+            baud = check_baud(int(gp("baud").value))  # never 1200: erases the Due
+            rate = float(gp("setpoint_rate_hz").value)
+            if not 1.0 <= rate <= 500.0:
+                raise ValueError(f"setpoint_rate_hz must be in [1, 500], got {rate}")
+            self.geometry = profiles.BenchGeometry(hinge_radius_m=float(gp("hinge_radius_m").value))
+            self.cfg = self._profile_from(
+                {p: gp(p).value for p in PROFILE_PARAMS},
+                profiles.ProfileConfig(geometry=self.geometry),
+            )
+        except ValueError:
+            super().destroy_node()  # nothing was opened; main() reports the reason
+            raise
+        self._var_orient = float(gp("orientation_stddev_rad").value) ** 2
+        self._var_gyro = float(gp("gyro_stddev_rad_s").value) ** 2
+        self._var_accel = float(gp("accel_stddev_m_s2").value) ** 2
+        self.gen = SetpointGenerator(self.cfg, float(gp("fade_s").value))
+        self._lock = threading.Lock()
+        self._profile_t0: float | None = None
+
+        self.emulator = None
+        port = str(gp("port").value)
+        if bool(gp("emulate").value):
+            from bench_driver.due_emulator import DueEmulator, KinematicBench
+
+            self.emulator = DueEmulator(
+                KinematicBench(self.geometry), homing_time_s=float(gp("emulator_homing_s").value)
+            ).start()
+            port = self.emulator.port
+            self.get_logger().info(f"emulate: using the in-process Due emulator at {port}")
+
+        self.pub_js = self.create_publisher(
+            JointState, contract.topic("bench_joint_states"), CONTROL_QOS
+        )
+        self.pub_imu = self.create_publisher(Imu, contract.topic("bench_imu"), CONTROL_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
+
+        self.link = BenchLink(
+            port,
+            baud,
+            profile=self.cfg,
+            on_telemetry=self._on_telemetry,
+            on_event=self._on_link_event,
+            auto_home=bool(gp("auto_home").value),
+            resume_after_reconnect=bool(gp("resume_after_reconnect").value),
+            reconnect_period_s=float(gp("reconnect_period_s").value),
+        )
+        self.link.want_running = bool(gp("auto_start").value)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_service(Trigger, "~/home", self._srv("HOME"))
+        self.create_service(Trigger, "~/stop", self._srv("STOP"))
+        self.create_service(Trigger, "~/start", self._srv("START"))
+        self.create_timer(1.0 / rate, self._on_setpoint_timer)
+        self.create_timer(float(gp("diagnostics_period_s").value), self._on_diagnostics)
+        self.link.start()
+
+    def _on_link_event(self, message: str) -> None:
+        bad = message.startswith(("lost", "cannot", "protocol"))
+        (self.get_logger().warning if bad else self.get_logger().info)(message)
+
+    # ------------------------------------------------------------------ parameters
+    @staticmethod
+    def _profile_from(
+        values: dict[str, object], base: profiles.ProfileConfig
+    ) -> profiles.ProfileConfig:
+        changes: dict[str, object] = {}
+        for pname, value in values.items():
+            fname = PROFILE_PARAMS[pname]
+            if fname == "mode":
+                changes[fname] = str(value)
+            elif fname == "seed":
+                changes[fname] = int(value)  # type: ignore[call-overload]
+            else:
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise ValueError(f"{pname} must be a number, got {value!r}")
+                changes[fname] = float(value)
+        return base.with_updates(**changes)  # validates through profiles.validate
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {}
+        for p in params:
+            if p.name in READ_ONLY:
+                return SetParametersResult(
+                    successful=False, reason=f"{p.name} is fixed at start-up; restart the node"
+                )
+            if p.name == "fade_s":
+                if not isinstance(p.value, int | float) or p.value < 0:
+                    return SetParametersResult(successful=False, reason="fade_s must be >= 0")
+                self.gen.fade_s = float(p.value)
+            if p.name in PROFILE_PARAMS:
+                changes[p.name] = p.value
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            new = self._profile_from(changes, self.cfg)
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        with self._lock:
+            self.cfg = new
+            t = self._profile_time()
+            self.gen.change(new, t if t is not None else 0.0)
+        self.link.set_profile(new)
+        self.get_logger().info(f"disturbance profile changed: {changes}")
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ setpoints
+    def _profile_time(self) -> float | None:
+        return None if self._profile_t0 is None else time.monotonic() - self._profile_t0
+
+    def _on_setpoint_timer(self) -> None:
+        link = self.link
+        if not link.streaming:
+            self._profile_t0 = None
+            return
+        with self._lock:
+            if self._profile_t0 is None:
+                tel = link.telemetry
+                self._profile_t0 = time.monotonic()
+                self.gen.restart(tel.position_m if tel else (0.0, 0.0, 0.0))
+            strokes = self.gen.strokes(time.monotonic() - self._profile_t0)
+        link.send_setpoint(strokes)
+
+    # ------------------------------------------------------------------ telemetry
+    def _on_telemetry(self, tel: Telemetry) -> None:
+        stamp = self.get_clock().now().to_msg()
+        js = JointState()
+        js.header.stamp = stamp
+        js.name = list(contract.BENCH_ACTUATOR_NAMES)
+        js.position = [float(v) for v in tel.position_m]
+        js.velocity = [float(v) for v in tel.velocity_m_s]
+        self.pub_js.publish(js)
+
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.header.frame_id = contract.BENCH_IMU_FRAME_ID
+        homed = bool(tel.status & proto.STATUS["HOMED"])
+        if homed:
+            _z, roll, pitch = profiles.platform_pose(tel.position_m, self.geometry)
+            x, y, z, w = quaternion_from_roll_pitch(roll, pitch)
+            imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = x, y, z, w
+            so = self._var_orient
+            # Yaw is fixed by the hinges; report it with the same small variance.
+            imu.orientation_covariance = [so, 0.0, 0.0, 0.0, so, 0.0, 0.0, 0.0, so]
+        else:
+            imu.orientation.w = 1.0
+            imu.orientation_covariance = [-1.0] + [0.0] * 8  # REP-145: not provided
+        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = tel.gyro_rad_s
+        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (
+            tel.accel_m_s2
+        )
+        sg, sa = self._var_gyro, self._var_accel
+        imu.angular_velocity_covariance = [sg, 0.0, 0.0, 0.0, sg, 0.0, 0.0, 0.0, sg]
+        imu.linear_acceleration_covariance = [sa, 0.0, 0.0, 0.0, sa, 0.0, 0.0, 0.0, sa]
+        self.pub_imu.publish(imu)
+
+    # ------------------------------------------------------------------ services
+    def _srv(self, name: str):
+        def handler(_req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+            ok, reason = self.link.command(name)
+            resp.success, resp.message = ok, f"{name}: {reason}"
+            return resp
+
+        return handler
+
+    # ------------------------------------------------------------------ diagnostics
+    def _on_diagnostics(self) -> None:
+        link, st, c = self.link, self.link.decoder.stats, self.link.counters
+        tel = link.telemetry
+        values: dict[str, object] = {
+            "link_state": link.state,
+            "port": link.port,
+            "baud": link.baud,
+            "firmware_version": ".".join(map(str, link.firmware_version or ())) or "unknown",
+            "protocol_version": proto.PROTOCOL_VERSION,
+            "due_state": tel.state_name if tel else "unknown",
+            "due_faults": ",".join(proto.flag_names(tel.faults, proto.FAULT)) if tel else "",
+            "due_rx_bad_frames": tel.rx_bad_frames if tel else "",
+            "telemetry_age_s": f"{time.monotonic() - tel.stamp:.3f}" if tel else "inf",
+            "frames_ok": st.frames,
+            "bad_crc": st.bad_crc,
+            "truncated": st.truncated,
+            "bad_length": st.bad_length,
+            "garbage_bytes": st.garbage_bytes,
+            "unknown_msgs": c.unknown_msgs,
+            "connects": c.connects,
+            "reconnects": c.reconnects,
+            "disconnects": c.disconnects,
+            "open_failures": c.open_failures,
+            "nacks": c.nacks,
+            "last_nack": c.last_nack,
+            "setpoints_sent": c.setpoints_sent,
+            "last_error": c.last_error,
+            "disturbance": self.cfg.mode,
+        }
+        if link.state != BenchLink.READY:
+            level, message = ERROR, f"link {link.state}"
+        elif tel is not None and tel.faults:
+            level, message = (
+                WARN,
+                "Due faults: " + ",".join(proto.flag_names(tel.faults, proto.FAULT)),
+            )
+        elif tel is None or time.monotonic() - tel.stamp > 0.5:
+            level, message = WARN, "telemetry stale"
+        else:
+            level, message = OK, f"Due {tel.state_name}"
+        status = diagnostic_status("bench_driver: Due link", level, message, values, link.port)
+        publish_diagnostics(self, self.pub_diag, [status])
+
+    def destroy_node(self) -> None:
+        """Stop the bench, close the link and the emulator."""
+        self.link.close()
+        if self.emulator is not None:
+            self.emulator.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run bench_driver bench_node``."""
+    rclpy.init(args=args)
+    try:
+        node = BenchNode()
+    except ValueError as exc:
+        rclpy.logging.get_logger("bench_node").fatal(str(exc))
+        rclpy.try_shutdown()
+        raise SystemExit(2) from None
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

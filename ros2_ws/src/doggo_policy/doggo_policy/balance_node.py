@@ -1,0 +1,321 @@
+"""Node ``balance``: runs a TorchScript balance policy on /imu/data + /joint_states.
+
+Publishes ``/joint_commands`` (sensor_msgs/JointState, the 8 contract joints, position targets
+in rad) and ``/diagnostics``.  Needs only torch, numpy, rclpy and standard messages.
+
+Modes
+  * timer (default): one command per period at ``rate_hz`` from the latest inputs; header stamp
+    = the node's clock (sim time from /clock when ``use_sim_time`` is true).
+  * ``lockstep:=true``: one command per new /joint_states message, as soon as an IMU sample
+    with a stamp >= the joint stamp has arrived (or, failing that, after ``stale_periods``
+    periods of wall time); the command's header.stamp equals the answered /joint_states stamp.
+
+Safety.  Inputs older than ``stale_periods`` periods by message stamp (node clock) or by
+receive wall time, non-finite values, missing joints or empty arrays, an invalid quaternion, a
+trunk tilt beyond ``max_tilt_deg``, or a policy output that is non-finite or outside the
+contract limits put the node in SAFE HOLD: it publishes ``contract.NOMINAL_POSITIONS`` and
+reports ERROR (fault present) or WARN (recovering) on /diagnostics.  It leaves safe hold after
+``recover_periods`` consecutive healthy periods.  It also starts in safe hold.  Every command
+goes through ``contract.clamp_joint_targets`` (finite, inside limits).
+
+Parameters: ``policy`` (file, default the bundled one), ``rate_hz``, ``stale_periods``,
+``max_tilt_deg``, ``lockstep``, ``recover_periods``, ``wall_timeout_s`` (receive-age guard;
+0 = ``stale_periods`` periods, or 1 s under sim time), ``diagnostics_period_s``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+
+import numpy as np
+import rclpy
+import torch
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Imu, JointState
+
+from doggo_policy import contract, observation, policy_file, ros_util
+
+NODE_NAME = "balance"
+DEFAULT_MAX_TILT_DEG = 35.0
+DEFAULT_RECOVER_PERIODS = 10
+LATENCY_WINDOW = 2000
+
+
+def one_line(exc: BaseException) -> str:
+    """First non-empty line of an exception's text (torch errors carry C++ traces)."""
+    for line in str(exc).splitlines():
+        if line.strip():
+            return line.strip()[:400]
+    return type(exc).__name__
+
+
+class BalanceNode(Node):
+    """Policy runner with input checks and safe hold; raises PolicyFileError at start."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        dyn = ParameterDescriptor(dynamic_typing=True)
+        self.declare_parameter("policy", str(policy_file.bundled_policy_path()))
+        self.declare_parameter("rate_hz", contract.CONTROL_RATE_HZ, dyn)
+        self.declare_parameter("stale_periods", float(contract.STALE_AFTER_PERIODS), dyn)
+        self.declare_parameter("max_tilt_deg", DEFAULT_MAX_TILT_DEG, dyn)
+        self.declare_parameter("lockstep", False)
+        self.declare_parameter("recover_periods", DEFAULT_RECOVER_PERIODS, dyn)
+        self.declare_parameter("wall_timeout_s", 0.0, dyn)
+        self.declare_parameter("diagnostics_period_s", 1.0, dyn)
+
+        p = self.get_parameter
+        self.rate_hz = float(p("rate_hz").value)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
+            raise ValueError(f"rate_hz must be > 0, got {self.rate_hz}")
+        self.period_s = 1.0 / self.rate_hz
+        self.limits = observation.HealthLimits(
+            period_s=self.period_s,
+            stale_periods=float(p("stale_periods").value),
+            max_tilt_rad=math.radians(float(p("max_tilt_deg").value)),
+        )
+        self.lockstep = bool(p("lockstep").value)
+        self.recover_periods = max(1, int(p("recover_periods").value))
+        wall = float(p("wall_timeout_s").value)
+        sim_time = bool(p("use_sim_time").value)
+        if wall <= 0.0:
+            wall = max(self.limits.stale_after_s, 1.0) if sim_time else self.limits.stale_after_s
+        self.wall_timeout_s = wall
+
+        torch.set_num_threads(1)  # a small MLP: one thread is faster and has less jitter
+        self.policy = policy_file.load_policy(str(p("policy").value))
+        if self.rate_hz != contract.CONTROL_RATE_HZ:
+            self.get_logger().warning(
+                f"rate_hz {self.rate_hz} differs from the trained {contract.CONTROL_RATE_HZ} Hz"
+            )
+
+        # Latest inputs.
+        self.joints: tuple[list[float], list[float], list[float]] | None = None
+        self.joint_msg_fault: str | None = None
+        self.joint_stamp: float | None = None
+        self.joint_recv: float | None = None
+        self.quat: list[float] | None = None
+        self.imu_stamp: float | None = None
+        self.imu_recv: float | None = None
+        self.pending_stamp = None  # lockstep: stamp msg of an unanswered /joint_states
+        self.pending_since = 0.0
+
+        # Safe-hold state.
+        self.in_hold = True
+        self.healthy_count = 0
+        self.fault: str | None = "starting"
+        self.last_fault = "starting"
+        self.hold_entries = 1
+        self.commands = 0
+        self.latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self.cycles = 0
+
+        qos = ros_util.CONTROL_QOS
+        self.cmd_pub = self.create_publisher(JointState, contract.topic("joint_commands"), qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
+        self.create_subscription(Imu, contract.topic("imu"), self._on_imu, qos)
+        self.create_subscription(JointState, contract.topic("joint_states"), self._on_joints, qos)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.lockstep:
+            self.create_timer(self.period_s, self._lockstep_fallback, clock=steady)
+        else:
+            self.create_timer(self.period_s, self._on_timer)
+        diag_period = max(0.05, float(p("diagnostics_period_s").value))
+        self.create_timer(diag_period, self._publish_diagnostics, clock=steady)
+        self.get_logger().info(
+            f"policy {self.policy.path} loaded; {'lockstep' if self.lockstep else 'timer'} mode "
+            f"at {self.rate_hz:g} Hz, stale after {self.limits.stale_after_s * 1e3:.0f} ms, "
+            f"max tilt {math.degrees(self.limits.max_tilt_rad):.1f} deg"
+        )
+
+    # ---------------------------------------------------------------------------------------
+    # Inputs
+    # ---------------------------------------------------------------------------------------
+    def _on_imu(self, msg: Imu) -> None:
+        o = msg.orientation
+        self.quat = [o.x, o.y, o.z, o.w]
+        self.imu_stamp = ros_util.stamp_to_sec(msg.header.stamp)
+        self.imu_recv = time.monotonic()
+        if self.pending_stamp is not None and self.imu_stamp >= ros_util.stamp_to_sec(
+            self.pending_stamp
+        ):
+            self._answer_pending()
+
+    def _on_joints(self, msg: JointState) -> None:
+        self.joints = ros_util.joint_state_by_name(msg, contract.JOINT_NAMES)
+        self.joint_msg_fault = observation.joint_arrays_fault(
+            len(msg.name), len(msg.position), len(msg.velocity), len(msg.effort)
+        )
+        self.joint_stamp = ros_util.stamp_to_sec(msg.header.stamp)
+        self.joint_recv = time.monotonic()
+        if not self.lockstep:
+            return
+        self.pending_stamp = msg.header.stamp
+        self.pending_since = self.joint_recv
+        if self.imu_stamp is not None and self.imu_stamp >= self.joint_stamp:
+            self._answer_pending()
+
+    def _answer_pending(self) -> None:
+        stamp, self.pending_stamp = self.pending_stamp, None
+        self._step(stamp)
+
+    def _lockstep_fallback(self) -> None:
+        """Answer a /joint_states whose matching IMU never came, so a lockstep sim never stalls."""
+        if self.pending_stamp is not None and (
+            time.monotonic() - self.pending_since > self.limits.stale_after_s
+        ):
+            self._answer_pending()
+
+    def _on_timer(self) -> None:
+        self._step(self.get_clock().now().to_msg())
+
+    # ---------------------------------------------------------------------------------------
+    # Control step
+    # ---------------------------------------------------------------------------------------
+    def _input_fault(self) -> str | None:
+        now_s = self.get_clock().now().nanoseconds * 1e-9
+        reason = observation.input_fault(
+            now_s,
+            self.joint_stamp,
+            self.imu_stamp,
+            self.joints,
+            self.quat,
+            self.limits,
+            self.joint_msg_fault,
+        )
+        if reason:
+            return reason
+        wall_now = time.monotonic()
+        for label, recv in (("/imu/data", self.imu_recv), ("/joint_states", self.joint_recv)):
+            if recv is not None and wall_now - recv > self.wall_timeout_s:
+                return (
+                    f"{label} not received for {(wall_now - recv) * 1e3:.0f} ms "
+                    f"> {self.wall_timeout_s * 1e3:.0f} ms (wall time)"
+                )
+        return None
+
+    def _infer(self) -> tuple[list[float] | None, str | None]:
+        assert self.joints is not None and self.quat is not None
+        t0 = time.perf_counter()
+        obs = observation.build_observation(*self.joints, self.quat)
+        try:
+            targets = self.policy(obs)
+        except Exception as exc:  # a scripted module may raise at run time
+            return None, f"policy raised: {one_line(exc)}"
+        finally:
+            self.latencies_ms.append((time.perf_counter() - t0) * 1e3)
+            self.cycles += 1
+        return targets, observation.output_fault(targets)
+
+    def _step(self, stamp) -> None:
+        fault = self._input_fault()
+        targets = None
+        if fault is None:
+            targets, fault = self._infer()
+        was_hold, was_fault = self.in_hold, self.fault
+        if fault is not None:
+            if not self.in_hold:
+                self.hold_entries += 1
+                self.get_logger().error(f"SAFE HOLD: {fault}")
+            self.in_hold, self.healthy_count = True, 0
+            self.fault = self.last_fault = fault
+        else:
+            self.fault = None
+            if self.in_hold:
+                self.healthy_count += 1
+                if self.healthy_count >= self.recover_periods:
+                    self.in_hold = False
+                    self.get_logger().info(
+                        f"leaving safe hold after {self.healthy_count} healthy periods"
+                    )
+        if self.in_hold or targets is None:
+            command = list(contract.NOMINAL_POSITIONS)
+        else:
+            command = targets
+        self._publish_command(stamp, contract.clamp_joint_targets(command))
+        if was_hold != self.in_hold or (was_fault is None) != (self.fault is None):
+            self._publish_diagnostics()
+
+    def _publish_command(self, stamp, positions: list[float]) -> None:
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = list(contract.JOINT_NAMES)
+        msg.position = positions
+        self.cmd_pub.publish(msg)
+        self.commands += 1
+
+    # ---------------------------------------------------------------------------------------
+    # Diagnostics
+    # ---------------------------------------------------------------------------------------
+    def latency_stats(self) -> dict[str, float]:
+        """p50 / p99 / max of recent inference latencies [ms] (NaN before the first)."""
+        if not self.latencies_ms:
+            return {"p50": math.nan, "p99": math.nan, "max": math.nan}
+        a = np.fromiter(self.latencies_ms, dtype=float)
+        return {
+            "p50": float(np.percentile(a, 50)),
+            "p99": float(np.percentile(a, 99)),
+            "max": float(a.max()),
+        }
+
+    def _publish_diagnostics(self) -> None:
+        lat = self.latency_stats()
+        if not self.in_hold:
+            level, message = ros_util.OK, "running policy"
+        elif self.fault is not None:
+            level, message = ros_util.ERROR, f"SAFE HOLD: {self.fault}"
+        else:
+            level = ros_util.WARN
+            message = (
+                f"SAFE HOLD: recovering, {self.healthy_count}/{self.recover_periods} healthy "
+                f"periods (last fault: {self.last_fault})"
+            )
+        values = {
+            "state": "HOLD" if self.in_hold else "RUN",
+            "fault": self.fault or "",
+            "last_fault": self.last_fault,
+            "hold_entries": self.hold_entries,
+            "commands": self.commands,
+            "inference_cycles": self.cycles,
+            "latency_p50_ms": f"{lat['p50']:.3f}",
+            "latency_p99_ms": f"{lat['p99']:.3f}",
+            "latency_max_ms": f"{lat['max']:.3f}",
+            "mode": "lockstep" if self.lockstep else "timer",
+            "rate_hz": self.rate_hz,
+            "policy": str(self.policy.path),
+            "policy_config_sha256": self.policy.metadata.get("training_config_sha256", ""),
+        }
+        status = ros_util.diagnostic_status(f"{NODE_NAME}: policy", level, message, values)
+        ros_util.publish_diagnostics(self, self.diag_pub, [status])
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point: exit 0 on SIGINT/SIGTERM, 2 with one stderr line if the policy is bad."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = BalanceNode()
+    except (policy_file.PolicyFileError, ValueError) as exc:
+        print(f"{NODE_NAME}: cannot start: {one_line(exc)}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    except Exception as exc:  # anything else while loading the policy: still one line
+        print(f"{NODE_NAME}: cannot start: {type(exc).__name__}: {one_line(exc)}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        ros_util.spin_until_signal(node)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

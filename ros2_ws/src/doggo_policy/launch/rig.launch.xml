@@ -1,0 +1,34 @@
+<?xml version="1.0"?>
+<!-- Real rig: IMU + ODrive hardware nodes, vibrating bench driver, balance policy, tilt monitor.
+     ros2 launch doggo_policy rig.launch.xml port:=/dev/ttyACM0 -->
+<launch>
+  <arg name="config" default="$(find-pkg-share doggo_hw)/config/odrive.yaml"
+       description="ODrive node configuration file"/>
+  <arg name="port" default="/dev/ttyACM0" description="bench controller serial port"/>
+  <arg name="baud" default="115200" description="bench controller baud rate"/>
+  <arg name="policy" default="$(find-pkg-share doggo_policy)/policies/doggo_balance.pt"/>
+  <arg name="max_tilt_deg" default="35.0" description="safe-hold trunk tilt limit [deg]"/>
+  <arg name="warmup_s" default="2.0" description="tilt monitor settle period [s]"/>
+  <arg name="summary_json" default="" description="tilt monitor summary file (empty: none)"/>
+
+  <node pkg="doggo_hw" exec="imu_node" name="imu_node" output="screen"/>
+
+  <node pkg="doggo_hw" exec="odrive_node" name="odrive_node" output="screen">
+    <param name="config" value="$(var config)"/>
+  </node>
+
+  <node pkg="bench_driver" exec="bench_node" name="bench_node" output="screen">
+    <param name="port" value="$(var port)"/>
+    <param name="baud" value="$(var baud)"/>
+  </node>
+
+  <node pkg="doggo_policy" exec="balance" name="balance" output="screen">
+    <param name="policy" value="$(var policy)"/>
+    <param name="max_tilt_deg" value="$(var max_tilt_deg)"/>
+  </node>
+
+  <node pkg="doggo_policy" exec="tilt_monitor" name="tilt_monitor" output="screen">
+    <param name="warmup_s" value="$(var warmup_s)"/>
+    <param name="summary_json" value="$(var summary_json)"/>
+  </node>
+</launch>
