@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from doggo_policy import contract
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,7 +95,9 @@ def test_no_module_restates_the_contract():
     """Joint names, the observation size and the control rate live only in contract.py."""
     patterns = [
         re.compile(r"['\"](front|back)_(left|right)_(alpha|beta)['\"]"),
-        re.compile(r"^\s*(JOINT_NAMES|OBSERVATION_NAMES|CONTROL_RATE_HZ|NOMINAL_POSITIONS)\s*[:=]", re.M),
+        re.compile(
+            r"^\s*(JOINT_NAMES|OBSERVATION_NAMES|CONTROL_RATE_HZ|NOMINAL_POSITIONS)\s*[:=]", re.M
+        ),
         re.compile(r"8\.27\s*/\s*340"),
     ]
     offenders = []

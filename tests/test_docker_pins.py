@@ -36,7 +36,9 @@ def test_lock_pins_every_top_level_requirement():
             continue
         name, version = line.split("==")
         name = re.sub(r"\[.*\]", "", name).lower().replace("_", "-")
-        assert pins.get(name) == version, f"{name}: requirements.in {version} vs lock {pins.get(name)}"
+        assert pins.get(name) == version, (
+            f"{name}: requirements.in {version} vs lock {pins.get(name)}"
+        )
 
 
 def test_rig_image_pins_match_lock():

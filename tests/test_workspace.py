@@ -53,7 +53,9 @@ def test_policy_runtime_needs_no_trainer():
         path = SRC / "doggo_policy" / "doggo_policy" / name
         if path.exists():
             text = path.read_text()
-            assert not re.search(r"^\s*(import|from)\s+(stable_baselines3|pybullet|gymnasium)", text, re.M)
+            assert not re.search(
+                r"^\s*(import|from)\s+(stable_baselines3|pybullet|gymnasium)", text, re.M
+            )
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)

@@ -30,11 +30,31 @@ class PolicyFileError(RuntimeError):
     """A policy file is missing, corrupt, foreign or made for another contract."""
 
 
-class DeterministicActor(nn.Module):
-    """SAC actor mean path: MLP -> tanh -> phi scaling + nominal offset (Eq. 3)."""
+def observation_normalization() -> tuple[list[float], list[float]]:
+    """Fixed (offset, scale) of the policy's input: ``x = (obs - offset) / scale``.
 
-    def __init__(self, hidden: tuple[int, ...] = (256, 256)) -> None:
+    Joint positions around the stand pose over phi, velocities over 4 rad/s, torques over
+    1 N·m, quaternion x, y, z over 0.1 and w - 1 over 0.01, so every input is O(1).
+    """
+    n = contract.NUM_JOINTS
+    offset = list(contract.NOMINAL_POSITIONS) + [0.0] * n + [0.0] * n + [0.0, 0.0, 0.0, 1.0]
+    scale = list(contract.ACTION_SCALE_RAD) + [4.0] * n + [1.0] * n + [0.1, 0.1, 0.1, 0.01]
+    return offset, scale
+
+
+class DeterministicActor(nn.Module):
+    """SAC actor mean path: normalise -> MLP -> tanh -> phi scaling + nominal offset (Eq. 3)."""
+
+    def __init__(
+        self, hidden: tuple[int, ...] = (256, 256), normalize: bool = True, mean_clip: float = 0.0
+    ) -> None:
         super().__init__()
+        self.mean_clip = float(mean_clip)  #: clip of the Gaussian mean before tanh (0 = none)
+        offset, scale = observation_normalization()
+        if not normalize:
+            offset, scale = [0.0] * len(offset), [1.0] * len(scale)
+        self.register_buffer("obs_offset", torch.tensor(offset, dtype=torch.float32))
+        self.register_buffer("obs_scale", torch.tensor(scale, dtype=torch.float32))
         layers: list[nn.Module] = []
         last = contract.OBSERVATION_SIZE
         for width in hidden:
@@ -50,7 +70,11 @@ class DeterministicActor(nn.Module):
         self.register_buffer("upper", torch.tensor(contract.JOINT_UPPER_RAD, dtype=torch.float32))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        action = torch.tanh(self.mu(self.latent(obs)))
+        x = (obs - self.obs_offset) / self.obs_scale
+        mean = self.mu(self.latent(x))
+        if self.mean_clip > 0.0:
+            mean = torch.clamp(mean, -self.mean_clip, self.mean_clip)
+        action = torch.tanh(mean)
         return torch.clamp(self.nominal + self.scale * action, self.lower, self.upper)
 
 

@@ -10,17 +10,26 @@ env:
   action_noise: 0.05
   reward_k: 0.01
   tilt_weight: 3.0
-  action_rate_weight: 0.02
+  action_rate_weight: 0.1
   drift_weight: 2.0
+  max_drift_m: 0.3
   curriculum: true
 sac:
   learning_rate: 0.0003
   batch_size: 256
-  gamma: 0.98
+  gamma: 0.99
   learning_starts: 500
   ent_coef: auto_0.1
   net_arch: [256, 256]
+curriculum:
+  start_level: 0.5
+  promote_eta: 0.0
 eval:
   every_steps: 10000
   episodes: 2
   seconds: 10.0
+demonstrations:
+  controller: level
+  steps: 20000
+  action_noise: 0.05
+  bc_steps: 3000

@@ -8,7 +8,8 @@ trunk before / after the action), plus two optional shaping terms of ours that a
 default: ``- tilt_weight * theta_z``, ``- action_rate_weight * ||a - a_prev||^2`` and
 ``- drift_weight * d`` (d: horizontal distance of the trunk from the platform centre, m; a
 policy that shuffles its feet walks off the bench).
-The episode terminates when theta_z of the robot >= pi/2 and is truncated after
+The episode terminates when theta_z of the robot >= pi/2 (and, only where ``max_drift_m`` is
+set, when the trunk wanders that far from the platform centre) and is truncated after
 ``episode_seconds``.  Noise: multiplicative Gaussian ``obs_noise`` on observations and additive
 ``action_noise`` on actions (5 % each by default, as in the paper).
 """
@@ -67,6 +68,7 @@ class DoggoBalanceEnv(gym.Env):
         tilt_weight: float = 0.0,
         action_rate_weight: float = 0.0,
         drift_weight: float = 0.0,
+        max_drift_m: float | None = None,
         curriculum: bool = False,
         curriculum_config: CurriculumConfig | None = None,
         randomization: RandomizationConfig | None = None,
@@ -109,6 +111,7 @@ class DoggoBalanceEnv(gym.Env):
         self.tilt_weight = tilt_weight
         self.action_rate_weight = action_rate_weight
         self.drift_weight = drift_weight
+        self.max_drift_m = max_drift_m
         self.randomization = randomization or RandomizationConfig()
         self.trunk_mass_kg = trunk_mass_kg
         self.velocity_scale = velocity_scale
@@ -130,6 +133,8 @@ class DoggoBalanceEnv(gym.Env):
         self._sum_pf = 0.0
         self._sum_robot = 0.0
         self._episode_disturbance: dict[str, float] = {}
+        self._terminated = False
+        self._fell = False
 
     # ----------------------------------------------------------------------------------------
     def _measure(self) -> np.ndarray:
@@ -167,7 +172,7 @@ class DoggoBalanceEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: new disturbance (curriculum / randomisation), settle, observe."""
         if self.curriculum is not None and self._step > 0:
-            fell = self.world.tilt_robot() >= math.pi / 2
+            fell = self._fell
             eta = (self._sum_pf - self._sum_robot) / self._sum_pf if self._sum_pf > 0 else None
             self.curriculum.update(fell, eta)
         super().reset(seed=seed)
@@ -211,6 +216,8 @@ class DoggoBalanceEnv(gym.Env):
             self.world.step(hold)
         self.world.start_disturbance()
         self._step = 0
+        self._terminated = False
+        self._fell = False
         self._sum_pf = 0.0
         self._sum_robot = 0.0
         self._prev_action = np.zeros(contract.ACTION_SIZE)
@@ -255,13 +262,20 @@ class DoggoBalanceEnv(gym.Env):
         if self.drift_weight:
             reward -= self.drift_weight * math.hypot(pos1[0], pos1[1])
         self._prev_action = a
-        terminated = tilt >= math.pi / 2
+        fell = tilt >= math.pi / 2
+        off_platform = (
+            self.max_drift_m is not None and math.hypot(pos1[0], pos1[1]) > self.max_drift_m
+        )
+        terminated = fell or off_platform
+        self._terminated = terminated
+        self._fell = fell
         truncated = self._step >= self.episode_steps
         obs = self._observe()
         info = self._info()
         info["tilt_robot_rad"] = tilt
         info["tilt_bench_rad"] = tilt_bench
-        info["fell"] = terminated
+        info["fell"] = fell
+        info["off_platform"] = off_platform
         return obs, float(reward), terminated, truncated, info
 
     def render(self) -> np.ndarray | None:

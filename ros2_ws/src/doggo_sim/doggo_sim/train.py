@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 import yaml
@@ -28,7 +29,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 from tqdm import tqdm
 
-from doggo_policy.policy_file import DeterministicActor, save_policy
+from doggo_policy.policy_file import DeterministicActor, observation_normalization, save_policy
 from doggo_sim.curriculum import CurriculumConfig, RandomizationConfig
 from doggo_sim.env import DoggoBalanceEnv
 from doggo_sim.world import SimConfig
@@ -50,6 +51,7 @@ DEFAULTS: dict[str, Any] = {
         "tilt_weight": 3.0,
         "action_rate_weight": 0.0,
         "drift_weight": 0.0,
+        "max_drift_m": None,
         "curriculum": True,
     },
     "curriculum": {},
@@ -68,6 +70,9 @@ DEFAULTS: dict[str, Any] = {
         "initial_log_std": -2.0,
     },
     "eval": {"every_steps": 10_000, "episodes": 2, "seconds": 10.0},
+    # Optional warm start (off by default): transitions of a baseline controller put into the
+    # replay buffer before SAC starts, and behaviour-cloning steps of the actor on them.
+    "demonstrations": {"controller": None, "steps": 0, "action_noise": 0.1, "bc_steps": 0},
     "checkpoint_every_steps": 25_000,
 }
 
@@ -97,6 +102,19 @@ def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> d
     return deep_update(cfg, overrides or {})
 
 
+class NormalizedObservation(gym.ObservationWrapper):
+    """The policy's fixed input normalisation (the exported actor applies the same)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        offset, scale = observation_normalization()
+        self._offset = np.asarray(offset, dtype=np.float32)
+        self._scale = np.asarray(scale, dtype=np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return ((observation - self._offset) / self._scale).astype(np.float32)
+
+
 def make_env(cfg: dict[str, Any], seed_offset: int = 0) -> DoggoBalanceEnv:
     """Training env from a resolved config."""
     env_kwargs = dict(cfg["env"])
@@ -115,16 +133,27 @@ def make_env(cfg: dict[str, Any], seed_offset: int = 0) -> DoggoBalanceEnv:
 def actor_from_sac(model: SAC) -> DeterministicActor:
     """Copy SB3's actor mean path (latent_pi -> mu) into a DeterministicActor."""
     widths = [m.out_features for m in model.actor.latent_pi if isinstance(m, torch.nn.Linear)]
-    actor = DeterministicActor(tuple(widths))
+    mu, clip = _mean_layer(model)
+    actor = DeterministicActor(tuple(widths), normalize=True, mean_clip=clip)
     src = [m for m in model.actor.latent_pi if isinstance(m, torch.nn.Linear)]
     dst = [m for m in actor.latent if isinstance(m, torch.nn.Linear)]
     with torch.no_grad():
         for s, d in zip(src, dst, strict=True):
             d.weight.copy_(s.weight)
             d.bias.copy_(s.bias)
-        actor.mu.weight.copy_(model.actor.mu.weight)
-        actor.mu.bias.copy_(model.actor.mu.bias)
+        actor.mu.weight.copy_(mu.weight)
+        actor.mu.bias.copy_(mu.bias)
     return actor.eval()
+
+
+def _mean_layer(model: SAC) -> tuple[torch.nn.Linear, float]:
+    """SB3's mean layer and its pre-tanh clip (gSDE wraps it as Linear + Hardtanh)."""
+    mu = model.actor.mu
+    if isinstance(mu, torch.nn.Linear):
+        return mu, 0.0
+    linear = next(m for m in mu if isinstance(m, torch.nn.Linear))
+    clip = next((float(m.max_val) for m in mu if isinstance(m, torch.nn.Hardtanh)), 0.0)
+    return linear, clip
 
 
 def evaluate_eta(actor: DeterministicActor, cfg: dict[str, Any], seed: int) -> dict[str, float]:
@@ -259,6 +288,57 @@ class TrainingMonitor(BaseCallback):
             self.bar.close()
 
 
+def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
+    """Fill the replay buffer with a baseline controller's transitions; optional BC of the actor."""
+    from doggo_policy import contract
+    from doggo_sim.baselines import LevelController
+
+    demo = cfg["demonstrations"]
+    if demo["controller"] != "level":
+        raise ValueError(f"unknown demonstration controller {demo['controller']!r}")
+    ctrl = LevelController()
+    rng = np.random.default_rng(int(cfg["seed"]) + 99)
+    nominal = np.array(contract.NOMINAL_POSITIONS)
+    scale = np.array(contract.ACTION_SCALE_RAD)
+    offset, obs_scale = (np.asarray(v, dtype=np.float32) for v in observation_normalization())
+    obs, _ = env.reset()
+    ctrl.reset()
+    actions, observations = [], []
+    for _ in range(int(demo["steps"])):
+        raw = obs * obs_scale + offset  # back to contract units for the controller
+        a = np.clip((ctrl(raw) - nominal) / scale, -0.999, 0.999)
+        a = np.clip(a + float(demo["action_noise"]) * rng.standard_normal(a.shape), -0.999, 0.999)
+        nxt, r, term, trunc, info = env.step(a)
+        model.replay_buffer.add(
+            obs[None],
+            nxt[None],
+            a[None].astype(np.float32),
+            np.array([r]),
+            np.array([term]),
+            [{"TimeLimit.truncated": trunc and not term}],
+        )
+        observations.append(obs)
+        actions.append(a)
+        obs = nxt
+        if term or trunc:
+            obs, _ = env.reset()
+            ctrl.reset()
+    model.num_timesteps = 0
+    steps = int(demo["bc_steps"])
+    if steps <= 0:
+        return
+    x = torch.as_tensor(np.array(observations), dtype=torch.float32)
+    y = torch.as_tensor(np.array(actions), dtype=torch.float32)
+    opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
+    for _ in range(steps):
+        idx = torch.randint(0, len(x), (256,))
+        pred = model.actor(x[idx], deterministic=True)
+        loss = torch.nn.functional.mse_loss(pred, y[idx])
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+
 def export_config(cfg: dict[str, Any]) -> dict[str, Any]:
     """The part of the config embedded in the policy file."""
     return json.loads(json.dumps(cfg, default=str))
@@ -278,7 +358,7 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg["torch_threads"]))
     (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
-    env = Monitor(make_env(cfg))
+    env = Monitor(NormalizedObservation(make_env(cfg)))
     sac = dict(cfg["sac"])
     net_arch = list(sac.pop("net_arch"))
     initial_log_std = float(sac.pop("initial_log_std"))
@@ -302,12 +382,18 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
         # around the stand pose instead of SB3's std ~ 1 (tanh-saturated jumps that only
         # teach the robot to fall).
         with torch.no_grad():
-            model.actor.log_std.bias.fill_(initial_log_std)
-            model.actor.log_std.weight.mul_(0.1)
-            model.actor.mu.weight.mul_(0.1)
-            model.actor.mu.bias.zero_()
+            if isinstance(model.actor.log_std, torch.nn.Linear):
+                model.actor.log_std.bias.fill_(initial_log_std)
+                model.actor.log_std.weight.mul_(0.1)
+            else:  # gSDE: log_std is a parameter matrix
+                model.actor.log_std.fill_(initial_log_std)
+            mu, _ = _mean_layer(model)
+            mu.weight.mul_(0.1)
+            mu.bias.zero_()
         reset = True
     start = time.time()
+    if reset and cfg["demonstrations"].get("controller"):
+        add_demonstrations(model, env, cfg)
     cb = TrainingMonitor(cfg, run_dir, start, quiet)
     remaining = int(cfg["total_steps"]) - int(model.num_timesteps)
     if remaining > 0:

@@ -1,0 +1,73 @@
+"""Control steps per second of DoggoBalance-v0 on one core, real-time factor, and bullet3's
+MinitaurBulletEnv in the same process where it imports.  Prints figures; asserts nothing.
+
+    . scripts/env.sh && python bench/bench_env_speed.py [--steps 3000] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numpy as np
+
+
+def doggo_rate(steps: int) -> float:
+    from doggo_sim.env import DoggoBalanceEnv
+
+    env = DoggoBalanceEnv(episode_seconds=steps / 100.0 + 1)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = 0.2 * rng.uniform(-1, 1, (steps, 8))
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    dt = time.perf_counter() - t0
+    env.close()
+    return steps / dt
+
+
+def minitaur_rate(steps: int) -> float | None:
+    try:
+        from pybullet_envs.bullet.minitaur_gym_env import MinitaurBulletEnv
+    except Exception as exc:  # needs the legacy `gym` package
+        print(f"MinitaurBulletEnv unavailable here: {type(exc).__name__}: {exc}")
+        return None
+    env = MinitaurBulletEnv(render=False)
+    env.reset()
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, done, _ = env.step(rng.uniform(-1, 1, 8))
+        if done:
+            env.reset()
+    dt = time.perf_counter() - t0
+    env.close()
+    return steps / dt
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    rates = [doggo_rate(args.steps) for _ in range(args.repeats)]
+    med = statistics.median(rates)
+    print(
+        f"DoggoBalance-v0: median {med:.0f} control steps/s on one core "
+        f"(runs: {', '.join(f'{r:.0f}' for r in rates)}); real-time factor {med / 100.0:.1f}x "
+        f"at 100 Hz; target >= 2000 steps/s"
+    )
+    m = minitaur_rate(args.steps)
+    if m is not None:
+        print(f"MinitaurBulletEnv: {m:.0f} control steps/s; ratio Doggo/Minitaur {med / m:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,91 @@
+"""Trainer plumbing: config, SB3 actor export equals SB3's deterministic policy, resume."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from doggo_policy import contract
+from doggo_policy.policy_file import PolicyFileError, load_policy
+from doggo_sim.train import actor_from_sac, load_config, main
+
+
+def _tiny_overrides(tmp_path):
+    cfg = {
+        "total_steps": 300,
+        "env": {"episode_seconds": 1.0},
+        "sac": {
+            "learning_starts": 100,
+            "batch_size": 32,
+            "buffer_size": 2000,
+            "net_arch": [32, 32],
+        },
+        "eval": {"every_steps": 200, "episodes": 1, "seconds": 0.5},
+        "checkpoint_every_steps": 200,
+        "demonstrations": {"controller": "level", "steps": 150, "bc_steps": 5},
+    }
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_config_rejects_unknown_keys(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("learning_rat: 3\n")
+    with pytest.raises(ValueError, match="unknown config keys"):
+        load_config(bad)
+
+
+def test_train_export_resume(tmp_path):
+    run = tmp_path / "run"
+    cfg_path = _tiny_overrides(tmp_path)
+    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--quiet"]) == 0
+    for name in ("config.yaml", "eval.csv", "policy.pt", "summary.json"):
+        assert (run / name).exists(), name
+    assert list((run / "tb").rglob("events*")), "TensorBoard logs written"
+    assert (run / "checkpoints" / "latest_model.zip").exists()
+    rows = (run / "eval.csv").read_text().strip().splitlines()
+    assert rows[0].startswith("steps,wall_s,eta_pf") and len(rows) >= 2
+
+    policy = load_policy(run / "policy.pt")
+    assert policy.metadata["training_config"]["total_steps"] == 300
+    assert len(policy.metadata["training_config_sha256"]) == 64
+
+    # The exported file equals SB3's own deterministic actor on many observations.
+    from stable_baselines3 import SAC
+
+    model = SAC.load(run / "checkpoints" / "latest_model.zip", device="cpu")
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(1000, contract.OBSERVATION_SIZE)).astype(np.float32)
+    obs[:, contract.OBS_QUATERNION] = [0, 0, 0, 1]
+    obs[:, :3] *= 0.1
+    from doggo_policy.policy_file import observation_normalization
+
+    off, sc = (np.asarray(v, dtype=np.float32) for v in observation_normalization())
+    sb3_action, _ = model.predict((obs - off) / sc, deterministic=True)
+    expected = (
+        np.array(contract.NOMINAL_POSITIONS) + np.array(contract.ACTION_SCALE_RAD) * sb3_action
+    )
+    expected = np.clip(expected, contract.JOINT_LOWER_RAD, contract.JOINT_UPPER_RAD)
+    with torch.inference_mode():
+        got = policy.module(torch.as_tensor(obs)).numpy()
+    assert np.max(np.abs(got - expected)) < 1e-5
+    exported_now = actor_from_sac(model)
+    with torch.inference_mode():
+        assert torch.allclose(exported_now(torch.as_tensor(obs)), torch.as_tensor(got), atol=1e-6)
+
+    # Resume continues from the checkpoint to a larger budget.
+    assert main(["--run-dir", str(run), "--resume", "--total-steps", "400", "--quiet"]) == 0
+    import json
+
+    assert json.loads((run / "summary.json").read_text())["steps"] >= 400
+
+
+def test_foreign_file_refused(tmp_path):
+    m = torch.jit.script(torch.nn.Linear(28, 8))
+    path = tmp_path / "foreign.pt"
+    torch.jit.save(m, str(path))
+    with pytest.raises(PolicyFileError, match="not a Doggo policy file"):
+        load_policy(path)
