@@ -9,6 +9,7 @@
 
   <exec_depend>doggo_policy</exec_depend>
   <exec_depend>bench_driver</exec_depend>
+  <exec_depend>doggo_hw</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

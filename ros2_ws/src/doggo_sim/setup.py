@@ -28,6 +28,7 @@ setup(
             "sim_node = doggo_sim.sim_node:main",
             "evaluate = doggo_sim.evaluate:main",
             "train = doggo_sim.train:main",
+            "emulated_rig = doggo_sim.emulated_rig:main",
         ],
     },
 )

@@ -243,6 +243,7 @@ class TrainingMonitor(BaseCallback):
                         "curriculum_level",
                     ]
                 )
+            self.evaluate_now()  # the starting point (after any warm start)
 
     def _on_step(self) -> bool:
         if self.bar is not None:

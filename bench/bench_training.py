@@ -1,0 +1,137 @@
+"""Training-time benchmark: wall time to first reach eta_PF >= 70.5 % at the training condition
+with the default config, and stock SB3 SAC (its defaults, the paper's 2x256 network, Eq. 2
+reward, the paper's noise and curriculum) on the same env for the same wall-time budget.
+Prints both eta curves side by side, env steps/s and gradient updates/s; asserts nothing.
+
+    . scripts/env.sh && python bench/bench_training.py [--budget-s 1200] [--eval-every 5000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+from pathlib import Path
+from tempfile import mkdtemp
+
+import torch
+from doggo_sim.train import DEFAULT_CONFIG_PATH, evaluate_eta, load_config, train
+
+TARGET = 70.5
+
+
+class _Budget(Exception):
+    pass
+
+
+def ours(budget_s: float, eval_every: int, run_dir: Path) -> list[tuple[float, int, float]]:
+    """Our default config; returns (wall_s, steps, eta) rows from eval.csv."""
+    cfg = load_config(DEFAULT_CONFIG_PATH, {"eval": {"every_steps": eval_every}})
+    # Enough steps that the budget, not the step count, ends the run.
+    cfg["total_steps"] = 10_000_000
+    import threading
+
+    import doggo_sim.train as tr
+
+    start = time.time()
+    rows: list[tuple[float, int, float]] = []
+    original = tr.TrainingMonitor.evaluate_now
+
+    def watched(self):
+        res = original(self)
+        rows.append((time.time() - start, self.num_timesteps, res["eta_pf"]))
+        if res["eta_pf"] >= TARGET or time.time() - start > budget_s:
+            raise _Budget
+        return res
+
+    tr.TrainingMonitor.evaluate_now = watched
+    try:
+        train(cfg, run_dir, quiet=True)
+    except _Budget:
+        pass
+    finally:
+        tr.TrainingMonitor.evaluate_now = original
+    del threading
+    return rows
+
+
+def stock(budget_s: float, eval_every: int) -> tuple[list[tuple[float, int, float]], int, int]:
+    """Stock SB3 SAC with the paper's network on the same env (Eq. 2 reward only)."""
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from doggo_sim.env import DoggoBalanceEnv
+    from doggo_sim.train import actor_from_sac
+
+    env = DoggoBalanceEnv(curriculum=True, obs_noise=0.05, action_noise=0.05)
+    model = SAC(
+        "MlpPolicy",
+        env,
+        policy_kwargs={"net_arch": [256, 256]},
+        seed=0,
+        device="cpu",
+        verbose=0,
+    )
+    eval_cfg = {
+        "env": {
+            "delta_deg_s": 100.0,
+            "epsilon_deg": 90.0,
+            "disturbance": "sine",
+            "obs_noise": 0.05,
+            "action_noise": 0.05,
+        },
+        "eval": {"episodes": 2, "seconds": 10.0},
+    }
+    rows: list[tuple[float, int, float]] = []
+    start = time.time()
+
+    class Cb(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % eval_every == 0:
+                actor = actor_from_sac(self.model)
+                actor.obs_offset.zero_()
+                actor.obs_scale.fill_(1.0)  # stock SB3 sees raw observations
+                res = evaluate_eta(actor, copy.deepcopy(eval_cfg), seed=0)
+                rows.append((time.time() - start, self.num_timesteps, res["eta_pf"]))
+            return time.time() - start < budget_s
+
+    model.learn(10_000_000, callback=Cb())
+    return rows, model.num_timesteps, model._n_updates
+
+
+def first_hit(rows: list[tuple[float, int, float]]) -> float | None:
+    return next((w for w, _, e in rows if e >= TARGET), None)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--budget-s", type=float, default=1200.0)
+    ap.add_argument("--eval-every", type=int, default=5000)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    run_dir = Path(mkdtemp(prefix="bench-train-"))
+    rows_ours = ours(args.budget_s, args.eval_every, run_dir)
+    budget = rows_ours[-1][0] if rows_ours else args.budget_s
+    rows_stock, steps, updates = stock(budget, args.eval_every)
+    print(
+        f"{'ours wall_s':>11} {'steps':>7} {'eta%':>7} | {'SB3 wall_s':>10} {'steps':>7} {'eta%':>7}"
+    )
+    for i in range(max(len(rows_ours), len(rows_stock))):
+        a = rows_ours[i] if i < len(rows_ours) else None
+        b = rows_stock[i] if i < len(rows_stock) else None
+        left = f"{a[0]:11.0f} {a[1]:7d} {a[2]:7.1f}" if a else " " * 27
+        right = f"{b[0]:10.0f} {b[1]:7d} {b[2]:7.1f}" if b else ""
+        print(f"{left} | {right}")
+    t_ours, t_stock = first_hit(rows_ours), first_hit(rows_stock)
+    print(f"ours: first eta_PF >= {TARGET}% after {t_ours} s (target <= 1200 s)")
+    print(f"stock SB3: first eta_PF >= {TARGET}% after {t_stock} s within {budget:.0f} s")
+    if t_ours and t_stock:
+        print(f"speed-up {t_stock / t_ours:.1f}x (target >= 3x)")
+    elif t_ours:
+        print(f"stock SB3 never reached the bar in the budget: speed-up > {budget / t_ours:.1f}x")
+    wall = rows_stock[-1][0] if rows_stock else float("nan")
+    print(f"stock SB3: {steps / wall:.0f} env steps/s, {updates / wall:.0f} gradient updates/s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,277 @@
+"""The emulated rig: unchanged hardware nodes on device emulators whose physics is PyBullet.
+
+1. Fast, in-process (no policy): the sim-backed ODrive plants and the real driver agree.  The
+   robot is on a stand (trunk fixed, legs free); joint targets go out on /joint_commands
+   through ``odrive_node`` (bridge, conversions, emulated fibre tree, plant) into the world;
+   the world's joints must reach them, and /joint_states must report the world's positions
+   and the sign and size of its link torques, for a config with directions -1 and non-zero
+   zero offsets.  The same check run on deliberately broken plants (Iq sign flipped, command
+   direction flipped) must fail: the check can tell.
+2. Processes from the install space: ``emulated_rig`` + ``balance`` (lockstep:=false, real
+   time) + ``tilt_monitor`` for 20 s at delta = 100 deg/s, epsilon = 90 deg; η_PF from the
+   tilt monitor must lie within 3 percentage points of the simulator's figure on the same
+   condition.  ``sim_node`` is being written elsewhere, so the reference is the in-process
+   ``doggo_sim.evaluate.run_one`` with observation and action noise 0 (same world, same
+   policy, no ROS).  Policy: ``$DOGGO_TEST_POLICY`` if set, else the bundled policy file; the
+   test is skipped when neither exists.
+
+Build first: ``cd /work/main && scripts/setup.sh``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import child_env, install_executable
+from doggo_policy import contract
+
+SIGNED_JOINTS = ("front_left_alpha", "back_left_beta")  #: direction -1, offsets 0.37 / 0.8
+MOVES = {"front_left_alpha": 0.30, "back_left_beta": -0.25, "front_right_alpha": 0.2}
+
+
+# --------------------------------------------------------------------------------------------
+# 1. Sim-backed ODrive plant vs driver
+# --------------------------------------------------------------------------------------------
+def _plant_vs_driver(tmp_path: Path, plant_cls) -> tuple[list[str], dict]:
+    """Run the check; return (failures, figures)."""
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    from doggo_hw.odrive_config import load_config
+    from doggo_hw.odrive_node import create_node
+    from doggo_policy.ros_util import CONTROL_QOS
+    from doggo_sim.emulated_devices import SimRig, odrive_rig, rig_config_yaml
+
+    path = tmp_path / "odrive_rig.yaml"
+    path.write_text(rig_config_yaml())
+    config = load_config(path)
+    for j in SIGNED_JOINTS:
+        ax = config.axis_for(j)
+        assert ax.direction == -1 and ax.zero_offset_turns != 0.0, ax
+    sim = SimRig(stand=True)
+    boards = odrive_rig(sim, config, plant_cls)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = probe = executor = None
+    try:
+        sim.start()
+        node = create_node(
+            boards.finder, context=ctx, parameter_overrides=[Parameter("config", value=str(path))]
+        )
+        probe = rclpy.create_node("plant_probe", context=ctx)
+        pub = probe.create_publisher(JointState, contract.topic("joint_commands"), CONTROL_QOS)
+        latest: list[JointState] = []
+        probe.create_subscription(
+            JointState, contract.topic("joint_states"), latest.append, CONTROL_QOS
+        )
+        executor = MultiThreadedExecutor(num_threads=2, context=ctx)
+        executor.add_node(node)
+        executor.add_node(probe)
+        threading.Thread(target=executor.spin, daemon=True).start()
+        targets = list(contract.NOMINAL_POSITIONS)
+        for j, d in MOVES.items():
+            targets[contract.joint_index(j)] += d
+        msg = JointState(name=list(contract.JOINT_NAMES), position=targets)
+        t_end = time.monotonic() + 1.5
+        while time.monotonic() < t_end:
+            pub.publish(msg)
+            time.sleep(0.02)
+        n_before = len(latest)
+        deadline = time.monotonic() + 1.0
+        while len(latest) <= n_before and time.monotonic() < deadline:
+            pub.publish(msg)
+            time.sleep(0.02)
+        assert len(latest) > n_before, "no /joint_states from odrive_node"
+        js = latest[-1]
+        snap = sim.snapshot()
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        for n in (node, probe):
+            if n is not None:
+                n.destroy_node()
+        sim.stop()
+        sim.world.close()
+        rclpy.try_shutdown(context=ctx)
+    by_name = dict(zip(js.name, zip(js.position, js.effort, strict=True), strict=True))
+    failures = []
+    figures = {}
+    for i, j in enumerate(contract.JOINT_NAMES):
+        pos, eff = by_name[j]
+        q, tau = snap.q[i], snap.tau[i]
+        figures[j] = {"target": targets[i], "sim_q": q, "js_q": pos, "sim_tau": tau, "js_eff": eff}
+        if abs(q - targets[i]) > 0.02:
+            failures.append(f"{j}: sim joint {q:.4f} rad, target {targets[i]:.4f}")
+        if abs(pos - q) > 0.005:
+            failures.append(f"{j}: /joint_states position {pos:.4f} rad, sim {q:.4f}")
+        if abs(tau) > 0.01 and math.copysign(1.0, eff) != math.copysign(1.0, tau):
+            failures.append(f"{j}: /joint_states effort {eff:+.4f} N·m, sim torque {tau:+.4f}")
+        if abs(eff - tau) > 0.02:
+            failures.append(f"{j}: effort {eff:+.4f} N·m differs from sim torque {tau:+.4f}")
+    return failures, figures
+
+
+def test_sim_odrive_plant_and_driver_agree(ros_domain, tmp_path):
+    from doggo_sim.emulated_devices import SimMotorPlant
+
+    failures, figures = _plant_vs_driver(tmp_path, SimMotorPlant)
+    assert not failures, failures
+    # The check is not vacuous: the signed joints carry a clear torque and really moved.
+    for j in SIGNED_JOINTS:
+        f = figures[j]
+        assert abs(f["sim_tau"]) > 0.01, f
+        assert abs(f["sim_q"] - contract.NOMINAL_POSITIONS[contract.joint_index(j)]) > 0.2, f
+
+
+def _broken_plants():
+    from doggo_sim.emulated_devices import SimMotorPlant
+
+    class IqSignFlipped(SimMotorPlant):
+        def advance(self, now, armed, input_pos_turns, current_lim_a):
+            pos, vel, iq = super().advance(now, armed, input_pos_turns, current_lim_a)
+            return pos, vel, -iq if self.ax.direction < 0 else iq
+
+    class CommandDirectionIgnored(SimMotorPlant):
+        def advance(self, now, armed, input_pos_turns, current_lim_a):
+            pos, vel, iq = super().advance(now, armed, input_pos_turns, current_lim_a)
+            if armed and self.ax.direction < 0:
+                target = (input_pos_turns - self.ax.zero_offset_turns) / self.turns_per_rad
+                self.rig.set_joint_target(self.index, target)
+            return pos, vel, iq
+
+    return {"iq_sign": IqSignFlipped, "command_direction": CommandDirectionIgnored}
+
+
+@pytest.mark.parametrize("kind", ["iq_sign", "command_direction"])
+def test_check_catches_a_wrong_sign_in_the_plant(ros_domain, tmp_path, kind):
+    failures, _ = _plant_vs_driver(tmp_path, _broken_plants()[kind])
+    wanted = "effort" if kind == "iq_sign" else "target"
+    hit = [f for f in failures if wanted in f and f.split(":")[0] in SIGNED_JOINTS]
+    assert hit, f"a {kind} error went unnoticed: {failures}"
+
+
+# --------------------------------------------------------------------------------------------
+# 2. The whole rig against the simulator
+# --------------------------------------------------------------------------------------------
+DELTA, EPSILON, SEED, SECONDS = 100.0, 90.0, 0, 20.0
+
+
+def _policy_or_skip() -> Path:
+    env = os.environ.get("DOGGO_TEST_POLICY")
+    if env:
+        return Path(env)
+    from doggo_policy.policy_file import bundled_policy_path
+
+    path = bundled_policy_path()
+    if not path.is_file():
+        pytest.skip(
+            f"no policy file: {path} does not exist (train one with doggo_sim train, or set "
+            "DOGGO_TEST_POLICY)"
+        )
+    return path
+
+
+def _start(pkg: str, exe: str, *args: str, log: Path) -> subprocess.Popen:
+    out = log.open("w")
+    return subprocess.Popen(
+        [str(install_executable(pkg, exe)), *args],
+        env=child_env(),
+        stdout=out,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def test_emulated_rig_eta_matches_sim(ros_domain, tmp_path):
+    policy = _policy_or_skip()
+    summary = tmp_path / "tilt.json"
+    logs = {k: tmp_path / f"{k}.log" for k in ("balance", "tilt", "rig")}
+    balance = _start(
+        "doggo_policy",
+        "balance",
+        "--ros-args",
+        "-p",
+        f"policy:={policy}",
+        "-p",
+        "lockstep:=false",
+        log=logs["balance"],
+    )
+    # warmup_s 2: skip the pairs before the bench starts (level bench, about 0.9 s after the
+    # first /imu/data) and the bench node's 1 s fade-in, which run_one does not have.
+    tilt = _start(
+        "doggo_policy",
+        "tilt_monitor",
+        "--ros-args",
+        "-p",
+        f"summary_json:={summary}",
+        "-p",
+        "warmup_s:=2.0",
+        log=logs["tilt"],
+    )
+    rig = None
+    try:
+        time.sleep(2.0)  # balance loads torch; tilt_monitor discovers
+        rig = _start(
+            "doggo_sim",
+            "emulated_rig",
+            "--duration-s",
+            str(SECONDS),
+            "--delta-deg-s",
+            str(DELTA),
+            "--epsilon-deg",
+            str(EPSILON),
+            "--seed",
+            str(SEED),
+            log=logs["rig"],
+        )
+        rc = rig.wait(timeout=SECONDS + 40.0)
+        rig_log = logs["rig"].read_text()
+        assert rc == 0, rig_log[-3000:]
+        assert "bench streaming" in rig_log, rig_log[-3000:]
+    finally:
+        if rig is not None:
+            _stop(rig)
+        _stop(tilt)
+        _stop(balance)
+    assert summary.exists(), logs["tilt"].read_text()[-2000:]
+    s = json.loads(summary.read_text())
+    assert s["pairs"] > 0.8 * SECONDS * 200, s  # /imu/data at 200 Hz, paired with /bench/imu
+    eta_rig = s["eta_pf_percent"]
+
+    from doggo_sim.evaluate import RunSpec, run_one
+
+    ref = run_one(
+        RunSpec(
+            DELTA, EPSILON, "EG", SEED, SECONDS, policy=str(policy), obs_noise=0.0, action_noise=0.0
+        )
+    )
+    print(
+        f"emulated rig: eta_PF {eta_rig:.2f} % (robot {s['mean_tilt_robot_deg']:.3f} deg, bench "
+        f"{s['mean_tilt_bench_deg']:.3f} deg, {s['pairs']} pairs); sim run_one: eta_PF "
+        f"{ref.eta_pf:.2f} % (robot {ref.mean_tilt_deg:.3f} deg, bench "
+        f"{ref.mean_bench_tilt_deg:.3f} deg, fell {ref.fell})"
+    )
+    assert not ref.fell
+    assert abs(eta_rig - ref.eta_pf) <= 3.0, (eta_rig, ref.eta_pf, s)
