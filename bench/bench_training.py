@@ -15,12 +15,13 @@ from pathlib import Path
 from tempfile import mkdtemp
 
 import torch
+
 from doggo_sim.train import DEFAULT_CONFIG_PATH, evaluate_eta, load_config, train
 
 TARGET = 70.5
 
 
-class _Budget(Exception):
+class _BudgetSpentError(Exception):
     pass
 
 
@@ -29,8 +30,6 @@ def ours(budget_s: float, eval_every: int, run_dir: Path) -> list[tuple[float, i
     cfg = load_config(DEFAULT_CONFIG_PATH, {"eval": {"every_steps": eval_every}})
     # Enough steps that the budget, not the step count, ends the run.
     cfg["total_steps"] = 10_000_000
-    import threading
-
     import doggo_sim.train as tr
 
     start = time.time()
@@ -41,17 +40,16 @@ def ours(budget_s: float, eval_every: int, run_dir: Path) -> list[tuple[float, i
         res = original(self)
         rows.append((time.time() - start, self.num_timesteps, res["eta_pf"]))
         if res["eta_pf"] >= TARGET or time.time() - start > budget_s:
-            raise _Budget
+            raise _BudgetSpentError
         return res
 
     tr.TrainingMonitor.evaluate_now = watched
     try:
         train(cfg, run_dir, quiet=True)
-    except _Budget:
+    except _BudgetSpentError:
         pass
     finally:
         tr.TrainingMonitor.evaluate_now = original
-    del threading
     return rows
 
 
