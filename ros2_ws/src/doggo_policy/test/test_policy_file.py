@@ -13,11 +13,24 @@ from doggo_policy import contract, policy_file
 from doggo_policy.policy_file import PolicyFileError, load_policy, save_policy
 
 
+def _realistic_observations(n: int) -> torch.Tensor:
+    """Random observations in the ranges the robot produces (quaternions are unit, small tilt)."""
+    obs = torch.empty(n, contract.OBSERVATION_SIZE)
+    obs[:, contract.OBS_POSITION] = torch.tensor(contract.NOMINAL_POSITIONS) + 0.5 * torch.randn(
+        n, contract.NUM_JOINTS
+    )
+    obs[:, contract.OBS_VELOCITY] = 4.0 * torch.randn(n, contract.NUM_JOINTS)
+    obs[:, contract.OBS_EFFORT] = torch.randn(n, contract.NUM_JOINTS)
+    q = torch.cat([0.1 * torch.randn(n, 3), torch.ones(n, 1)], dim=1)
+    obs[:, contract.OBS_QUATERNION] = q / q.norm(dim=1, keepdim=True)
+    return obs
+
+
 def test_roundtrip_matches_eager_actor(random_policy) -> None:
     path, actor = random_policy
     loaded = load_policy(path)
     torch.manual_seed(0)
-    obs = torch.randn(1000, contract.OBSERVATION_SIZE) * 2.0
+    obs = _realistic_observations(1000)
     with torch.no_grad():
         ref = actor(obs)
         batch = loaded.module(obs)

@@ -15,7 +15,7 @@ env:
   max_drift_m: 0.3
   curriculum: true
 sac:
-  learning_rate: 0.0003
+  learning_rate: 0.0001
   batch_size: 256
   gamma: 0.99
   learning_starts: 500
@@ -33,3 +33,4 @@ demonstrations:
   steps: 20000
   action_noise: 0.05
   bc_steps: 3000
+  critic_warmup_steps: 3000

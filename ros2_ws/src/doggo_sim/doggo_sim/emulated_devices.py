@@ -44,15 +44,11 @@ from doggo_sim.world import DoggoWorld, SimConfig
 
 #: Per-joint (direction, zero_offset_turns) of the rig's ODrive configuration: mixed signs and
 #: non-zero offsets everywhere, so that any sign, offset or gear error shows in the dry run.
+_RIG_SIGNS = (-1, 1, 1, -1, -1, 1, 1, -1)
+_RIG_OFFSETS = (0.37, -1.25, 2.5, 0.8, -0.6, 0.15, -3.1, 1.7)
 RIG_AXIS_SETTINGS: dict[str, tuple[int, float]] = {
-    "front_left_alpha": (-1, 0.37),
-    "front_left_beta": (1, -1.25),
-    "back_left_alpha": (1, 2.5),
-    "back_left_beta": (-1, 0.8),
-    "back_right_alpha": (-1, -0.6),
-    "back_right_beta": (1, 0.15),
-    "front_right_alpha": (1, -3.1),
-    "front_right_beta": (-1, 1.7),
+    name: (sign, offset)
+    for name, sign, offset in zip(contract.JOINT_NAMES, _RIG_SIGNS, _RIG_OFFSETS, strict=True)
 }
 
 

@@ -72,7 +72,13 @@ DEFAULTS: dict[str, Any] = {
     "eval": {"every_steps": 10_000, "episodes": 2, "seconds": 10.0},
     # Optional warm start (off by default): transitions of a baseline controller put into the
     # replay buffer before SAC starts, and behaviour-cloning steps of the actor on them.
-    "demonstrations": {"controller": None, "steps": 0, "action_noise": 0.1, "bc_steps": 0},
+    "demonstrations": {
+        "controller": None,
+        "steps": 0,
+        "action_noise": 0.1,
+        "bc_steps": 0,
+        "critic_warmup_steps": 0,
+    },
     "checkpoint_every_steps": 25_000,
 }
 
@@ -325,9 +331,30 @@ def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
             obs, _ = env.reset()
             ctrl.reset()
     model.num_timesteps = 0
-    steps = int(demo["bc_steps"])
-    if steps <= 0:
-        return
+    warmup = int(demo.get("critic_warmup_steps", 0))
+    steps_bc = int(demo["bc_steps"])
+    if steps_bc > 0:
+        _behaviour_clone(model, observations, actions, steps_bc)
+    if warmup > 0:
+        # Policy evaluation of the warm-started actor: critic (and entropy) updates only, so
+        # the first actor updates follow a critic that already knows these actions.
+        from stable_baselines3.common.logger import configure
+
+        model.set_logger(configure(None, []))
+        params = list(model.actor.parameters())
+        for p in params:
+            p.requires_grad_(False)
+        try:
+            model.train(gradient_steps=warmup, batch_size=model.batch_size)
+        finally:
+            for p in params:
+                p.requires_grad_(True)
+
+
+def _behaviour_clone(
+    model: SAC, observations: list[np.ndarray], actions: list[np.ndarray], steps: int
+) -> None:
+    """Regress the actor's deterministic action onto the demonstrations (MSE)."""
     x = torch.as_tensor(np.array(observations), dtype=torch.float32)
     y = torch.as_tensor(np.array(actions), dtype=torch.float32)
     opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
