@@ -29,6 +29,7 @@ setup(
             "evaluate = doggo_sim.evaluate:main",
             "train = doggo_sim.train:main",
             "emulated_rig = doggo_sim.emulated_rig:main",
+            "report = doggo_sim.report:main",
         ],
     },
 )

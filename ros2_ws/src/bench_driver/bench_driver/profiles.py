@@ -32,8 +32,9 @@ MODES = ("sine", "ramp", "random", "off")
 #: ``bench/calibrate_bench.py`` recomputes it.
 DEFAULT_AMPLITUDE_M = 0.024785
 DEFAULT_HINGE_RADIUS_M = 0.25
-#: Actuator stroke limit of the emulated / real bench [m] (each side of mid position).
-STROKE_LIMIT_M = 0.08
+#: Actuator stroke limit of the emulated / real bench [m] (each side of mid position); 0.2 m
+#: lets the ramp boundary tests tilt the 0.25 m-radius platform past 35 deg.
+STROKE_LIMIT_M = 0.2
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,13 @@ a level trunk, ``e_i = -x_i sin(pitch) + y_i sin(roll) cos(pitch)`` (hip at ``(x
 the trunk frame), and drives the leg lengths with a PI law so that high hips come down and low
 hips go up: ``L_i = L0 - kp e_i - ki sum(e_i) dt``, bounded to the usable leg range.  Inverse
 kinematics of the five-bar turns the foot point ``(0, -L_i)`` into the two joint targets.
-The gains are tuned by a grid search at the training condition (``bench/tune_level.py``).
+The gains are tuned by a grid search at the training condition (``bench/tune_level.py``):
+kp in {0, 0.5, 1, 2, 4} x ki in {2, 4, 8, 16, 32}, delta = 100 deg/s, epsilon = 90 deg, 8 s runs
+on tuning seeds 101 and 102 (the report evaluates seed 0), ranked by mean eta_PF.  Result
+(2025-12, 2-core machine): the old defaults kp = 1, ki = 8 gave 79.2 %; ki dominates (ki = 16:
+88-89 % for every kp); kp = 2, ki = 32 gave the best 92.7 % (kp = 4: 92.4 %, kp = 1: 91.5 %,
+kp = 0 goes unstable at ki = 32: 19 %).  ki = 32 is the edge of the grid; the integral term is
+what levels the trunk against a slow tilt, the proportional one only adds damping.
 """
 
 from __future__ import annotations
@@ -26,8 +32,8 @@ from doggo_sim.robot_model import RobotParams
 class LevelGains:
     """PI gains of LEVEL (metres of leg length per metre of hip height error)."""
 
-    kp: float = 1.0
-    ki: float = 8.0
+    kp: float = 2.0  #: tuned, see the module docstring (was 1.0)
+    ki: float = 32.0  #: tuned, see the module docstring (was 8.0)
     min_length_m: float = 0.10
     max_length_m: float = 0.20
 

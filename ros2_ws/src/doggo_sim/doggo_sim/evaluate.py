@@ -5,7 +5,17 @@
 
 * ``PF``: the bench platform itself (its mean theta_z);
 * ``CG``: the robot with its joints held at the initial pose (no controller);
-* ``EG``: the trained policy (``--policy PATH``, default the bundled policy file).
+* ``EG``: the trained policy (``--policy PATH``, default the bundled policy file);
+* ``REF19``: our reimplementation of the paper's reference [19] (:mod:`doggo_sim.ref19`: a
+  Q-learned table over discretised trunk roll / pitch choosing among 8 kinematic posture moves,
+  approximated by an MLP); ``--ref19-model PATH`` (default: trained once and cached);
+* ``LEVEL``: the model-based PI levelling baseline (:class:`doggo_sim.baselines.LevelController`).
+
+``--policy`` applies to EG only.  Experiments: ``--disturbance sine|ramp|random|off`` with
+``--ramp-rate`` (boundary tests, Figs. 11-12: the run ends when the robot falls and the JSON
+gives ``fell_at_s`` and ``bench_tilt_at_fall_deg``), ``--trunk-mass``, ``--velocity-scale`` and
+``--torque-scale`` (Fig. 10), ``--series`` (per-sample tilts in the JSON).  ``--ray-address``
+runs the same specs on a Ray cluster (``local`` starts a local instance) with the same results.
 
 Every run of a condition uses the same disturbance seed, so PF, CG and EG see the same bench
 motion; eta_PF of a run compares the robot with the bench of that same run (Eq. 11), eta_CG
@@ -23,7 +33,7 @@ import multiprocessing as mp
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +41,7 @@ import numpy as np
 
 from doggo_policy import contract
 
-GROUPS = ("PF", "CG", "EG")
+GROUPS = ("PF", "CG", "EG", "REF19", "LEVEL")
 #: The 18 conditions of the paper's Table 1.
 PAPER_DELTAS = (50.0, 80.0, 100.0, 120.0, 160.0, 200.0)
 PAPER_EPSILONS = (45.0, 90.0, 120.0)
@@ -56,6 +66,9 @@ class RunSpec:
     torque_scale: float = 1.0
     ramp_rate_deg_s: float = 1.0
     record_series: bool = False
+    ref19_model: str | None = None  #: REF19 model file (None: the cached default)
+    level_kp: float | None = None  #: LEVEL gains (None: the LevelGains defaults)
+    level_ki: float | None = None
 
 
 @dataclass
@@ -114,6 +127,19 @@ def _controller(spec: RunSpec):
     """obs -> absolute joint targets, or None for "hold the initial pose"."""
     if spec.group in ("PF", "CG"):
         return None
+    if spec.group == "LEVEL":
+        from doggo_sim.baselines import LevelController, LevelGains
+
+        gains = LevelGains()
+        if spec.level_kp is not None:
+            gains = replace(gains, kp=spec.level_kp)
+        if spec.level_ki is not None:
+            gains = replace(gains, ki=spec.level_ki)
+        return LevelController(gains)
+    if spec.group == "REF19":
+        from doggo_sim.ref19 import Ref19Controller, Ref19Model, load_or_train
+
+        return Ref19Controller(Ref19Model.load(spec.ref19_model or load_or_train()))
     import torch
 
     from doggo_policy.policy_file import bundled_policy_path, load_policy
@@ -215,9 +241,27 @@ def _worker_init() -> None:
 
 
 def run_specs(
-    specs: list[RunSpec], workers: int | None = None, progress: bool = True
+    specs: list[RunSpec],
+    workers: int | None = None,
+    progress: bool = True,
+    ray_address: str | None = None,
 ) -> list[RunResult]:
-    """Run specs in parallel processes (spawned), keeping their order."""
+    """Run specs in parallel processes (spawned) or on Ray, keeping their order.
+
+    Every run is a pure function of its spec (seeded disturbance, noise and physics), so the
+    local pool and Ray give the same results.  REF19 runs without a model file get the cached
+    default here, trained once before any worker starts.
+    """
+    if any(s.group == "REF19" and s.ref19_model is None for s in specs):
+        from doggo_sim.ref19 import load_or_train
+
+        path = str(load_or_train())
+        specs = [
+            replace(s, ref19_model=path) if s.group == "REF19" and s.ref19_model is None else s
+            for s in specs
+        ]
+    if ray_address:
+        return _run_ray(specs, ray_address, workers, progress)
     workers = workers or os.cpu_count() or 1
     workers = max(1, min(workers, len(specs)))
     if workers == 1:
@@ -229,6 +273,41 @@ def run_specs(
     with ctx.Pool(workers, initializer=_worker_init) as pool:
         it = pool.imap(run_one, specs)
         return list(_progress(it, progress, len(specs)))
+
+
+def _run_ray(
+    specs: list[RunSpec], address: str, workers: int | None, progress: bool
+) -> list[RunResult]:
+    """Run specs as Ray tasks (one CPU each); ``address="local"`` starts a local instance.
+
+    Cluster nodes need this workspace importable (the same install space on every node, or a
+    ``runtime_env`` of the caller's ``ray.init``); a local instance inherits this environment.
+    """
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("--ray-address needs ray (pip install ray==2.60.0)") from None
+    started = not ray.is_initialized()
+    if started:
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address == "local":
+            kwargs["num_cpus"] = workers or os.cpu_count() or 1
+        ray.init(address=address, **kwargs)
+    try:
+        task = ray.remote(num_cpus=1)(run_one)
+        refs = [task.remote(s) for s in specs]
+        bar = _progress(None, progress, len(specs)) if progress else None
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            if bar is not None:
+                bar.update(len(done))
+        if bar is not None:
+            bar.close()
+        return list(ray.get(refs))
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def _progress(it, enabled: bool, total: int):
@@ -247,15 +326,16 @@ def evaluate(
     policy: str | None = None,
     workers: int | None = None,
     progress: bool = True,
+    ray_address: str | None = None,
     **spec_kwargs: Any,
 ) -> list[RunResult]:
     """Run every group at every condition; eta_CG needs CG among the groups."""
     specs = [
-        RunSpec(d, e, g, seed, seconds, policy=policy, **spec_kwargs)
+        RunSpec(d, e, g, seed, seconds, policy=policy if g == "EG" else None, **spec_kwargs)
         for d, e in conditions
         for g in groups
     ]
-    results = run_specs(specs, workers, progress)
+    results = run_specs(specs, workers, progress, ray_address)
     add_eta_cg(results)
     return results
 
@@ -280,6 +360,11 @@ def format_table(results: list[RunResult]) -> str:
         lines.append(
             f"{r.delta_deg_s:6.0f} {r.epsilon_deg:5.0f} {r.group:<6} {r.mean_tilt_deg:9.3f} "
             f"{fmt(r.eta_pf)} {fmt(r.eta_cg)} {'yes' if r.fell else 'no'}"
+            + (
+                f" (at {r.fell_at_s:.2f} s, bench {r.bench_tilt_at_fall_deg:.1f} deg)"
+                if r.fell and r.fell_at_s is not None and r.bench_tilt_at_fall_deg is not None
+                else ""
+            )
         )
     return "\n".join(lines)
 
@@ -297,12 +382,33 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--obs-noise", type=float, default=0.05)
     ap.add_argument("--action-noise", type=float, default=0.05)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--ref19-model", help="REF19 model file (default: trained once, cached)")
+    ap.add_argument(
+        "--disturbance",
+        default="sine",
+        choices=("sine", "ramp", "random", "off"),
+        help="bench mode: sine (Tables 1-3), ramp (Figs. 11-12), random (Table 5)",
+    )
+    ap.add_argument("--ramp-rate", type=float, default=1.0, help="ramp mode tilt rate [deg/s]")
+    ap.add_argument("--trunk-mass", type=float, help="trunk mass [kg] (Fig. 10)")
+    ap.add_argument("--velocity-scale", type=float, default=1.0, help="e_v (Fig. 10)")
+    ap.add_argument("--torque-scale", type=float, default=1.0, help="e_t (Fig. 10)")
+    ap.add_argument("--series", action="store_true", help="per-sample tilts in the JSON")
+    ap.add_argument("--ray-address", help="run on Ray at this address ('local': start one)")
     args = ap.parse_args(argv)
     try:
         conditions = parse_conditions(args.conditions)
         groups = parse_groups(args.groups)
         if not (args.seconds > 0 and math.isfinite(args.seconds)):
             raise ValueError("--seconds must be > 0")
+        for name in ("ramp_rate", "velocity_scale", "torque_scale"):
+            v = getattr(args, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"--{name.replace('_', '-')} must be finite and >= 0")
+        if args.trunk_mass is not None and not (
+            args.trunk_mass > 0 and math.isfinite(args.trunk_mass)
+        ):
+            raise ValueError("--trunk-mass must be > 0")
         if "EG" in groups:
             from doggo_policy.policy_file import PolicyFileError, bundled_policy_path, load_policy
 
@@ -322,8 +428,16 @@ def main(argv: list[str] | None = None) -> int:
         policy=args.policy,
         workers=args.workers,
         progress=not args.no_progress,
+        ray_address=args.ray_address,
         obs_noise=args.obs_noise,
         action_noise=args.action_noise,
+        disturbance=args.disturbance,
+        ramp_rate_deg_s=args.ramp_rate,
+        trunk_mass_kg=args.trunk_mass,
+        velocity_scale=args.velocity_scale,
+        torque_scale=args.torque_scale,
+        record_series=args.series,
+        ref19_model=args.ref19_model,
     )
     print(format_table(results))
     print(f"({len(results)} runs in {time.perf_counter() - t0:.1f} s)")

@@ -170,7 +170,7 @@ def bench_urdf(p: BenchParams | None = None) -> str:
             + f"<collision><geometry>{box}</geometry></collision></link>",
             '<joint name="bench_z" type="prismatic"><parent link="bench_base"/>'
             f'<child link="bench_lift"/><origin xyz="0 0 {p.pivot_height_m}"/>'
-            '<axis xyz="0 0 1"/><limit lower="-0.2" upper="0.2" effort="1e4" velocity="5"/></joint>',
+            '<axis xyz="0 0 1"/><limit lower="-0.3" upper="0.3" effort="1e4" velocity="5"/></joint>',
             '<joint name="bench_pitch_joint" type="revolute"><parent link="bench_lift"/>'
             '<child link="bench_pitch"/><axis xyz="0 1 0"/>'
             '<limit lower="-1.4" upper="1.4" effort="1e4" velocity="20"/></joint>',

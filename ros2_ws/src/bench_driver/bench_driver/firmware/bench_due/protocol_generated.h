@@ -28,7 +28,7 @@
 #define BENCH_HOMING_TIMEOUT_MS 30000u
 
 /* ---- motion limits (SI), shared with bench_driver.motion and the emulator ---- */
-#define BENCH_STROKE_LIMIT_M 0.08f /* profiles.STROKE_LIMIT_M */
+#define BENCH_STROKE_LIMIT_M 0.2f /* profiles.STROKE_LIMIT_M */
 #define BENCH_V_MAX_M_S 0.15f
 #define BENCH_A_MAX_M_S2 2.0f
 #define BENCH_A_ESTOP_M_S2 4.0f

@@ -1,0 +1,95 @@
+"""Evaluation groups REF19 / LEVEL, the report folder and local vs Ray runs."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import torch
+
+from doggo_policy.policy_file import DeterministicActor, save_policy
+from doggo_sim import ref19, report
+from doggo_sim.evaluate import GROUPS, RunSpec, add_eta_cg, main, run_specs
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """A seeded random EG policy file and a small REF19 model (no bundled files needed)."""
+    d = tmp_path_factory.mktemp("files")
+    torch.manual_seed(0)
+    policy = d / "policy.pt"
+    save_policy(DeterministicActor(hidden=(16, 16)), policy, {"test": True})
+    model = d / "ref19.npz"
+    ref19.train(ref19.Ref19Config(episodes=1, episode_seconds=1.0, mlp_epochs=300)).save(model)
+    return str(policy), str(model)
+
+
+def test_every_group_runs_and_gives_finite_numbers(files):
+    policy, model = files
+    specs = [
+        RunSpec(100.0, 90.0, g, 0, 2.0, policy=policy, ref19_model=model, record_series=True)
+        for g in GROUPS
+    ]
+    results = run_specs(specs, workers=1, progress=False)
+    add_eta_cg(results)
+    assert [r.group for r in results] == list(GROUPS)
+    bench = results[0].mean_bench_tilt_deg
+    for r in results:
+        assert math.isfinite(r.mean_tilt_deg) and r.mean_tilt_deg >= 0
+        # Same seed: the same bench motion (the platform is dynamic, the robot nudges it).
+        assert r.mean_bench_tilt_deg == pytest.approx(bench, rel=1e-3)
+        assert len(r.series["robot"]) == 200
+        if r.group not in ("PF", "CG"):
+            assert math.isfinite(r.eta_pf) and math.isfinite(r.eta_cg)
+    # The controllers do act: their trunks do not follow the held robot's.
+    cg = results[1].mean_tilt_deg
+    assert results[GROUPS.index("LEVEL")].mean_tilt_deg != pytest.approx(cg, rel=1e-3)
+    assert results[GROUPS.index("REF19")].mean_tilt_deg != pytest.approx(cg, rel=1e-3)
+
+
+def test_evaluate_cli_ramp_flags(files, tmp_path, capsys):
+    policy, model = files
+    out = tmp_path / "r.json"
+    argv = ["--groups", "CG,LEVEL", "--seconds", "1", "--workers", "1", "--no-progress"]
+    argv += ["--disturbance", "ramp", "--ramp-rate", "5", "--json", str(out), "--series"]
+    assert main(argv) == 0
+    rows = json.loads(out.read_text())["results"]
+    assert [r["group"] for r in rows] == ["CG", "LEVEL"]
+    # The ramp bench reaches about 5 deg/s x 1 s.
+    assert max(rows[0]["series"]["bench"]) == pytest.approx(5.0, abs=0.3)
+    assert main(["--groups", "NOPE"]) == 2
+
+
+def test_report_contains_every_table_and_figure(files, tmp_path):
+    policy, model = files
+    out = tmp_path / "rep"
+    doc = report.build(
+        out, seconds=1.0, policy=policy, quick=True, workers=1, progress=False, ref19_model=model
+    )
+    for name in report.TABLE_FILES:
+        for ext in ("csv", "json", "md"):
+            assert (out / f"{name}.{ext}").stat().st_size > 0, name
+    for name in report.FIGURE_FILES:
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    summary = (out / "summary.md").read_text()
+    assert "## Verdict" in summary and "LEVEL" in summary and "REF19" in summary
+    t1 = json.loads((out / "table1_mean_tilts.json").read_text())
+    row = next(r for r in t1["rows"] if r[0] == 100.0)
+    col = t1["columns"].index("eps90_PF_paper")
+    assert row[col] == 5.25  # the paper's number beside ours
+    assert row[t1["columns"].index("eps90_EG")] is not None
+    assert set(doc["group_means"]) == set(GROUPS)
+    assert len(json.loads((out / "runs.json").read_text())["results"]) == doc["settings"]["runs"]
+
+
+def test_local_and_ray_runs_agree(files):
+    pytest.importorskip("ray")
+    policy, model = files
+    specs = [
+        RunSpec(100.0, 90.0, "LEVEL", 3, 1.0),
+        RunSpec(50.0, 45.0, "REF19", 4, 1.0, ref19_model=model),
+    ]
+    local = run_specs(specs, workers=1, progress=False)
+    on_ray = run_specs(specs, workers=2, progress=False, ray_address="local")
+    assert on_ray == local
