@@ -1,6 +1,7 @@
-# Default SAC training config of the bundled policy (see README "Training").
+# Default SAC training config of the bundled policy (see README "Training" and
+# ros2_ws/src/doggo_policy/policies/TRAINING.md).
 seed: 0
-total_steps: 150000
+total_steps: 20000
 env:
   delta_deg_s: 100.0
   epsilon_deg: 90.0
@@ -9,28 +10,29 @@ env:
   obs_noise: 0.05
   action_noise: 0.05
   reward_k: 0.01
-  tilt_weight: 3.0
+  tilt_weight: 10.0
   action_rate_weight: 0.1
   drift_weight: 2.0
   max_drift_m: 0.3
   curriculum: true
 sac:
-  learning_rate: 0.0001
+  learning_rate: 0.0003
+  actor_lr_scale: 0.1
   batch_size: 256
   gamma: 0.99
   learning_starts: 500
-  ent_coef: auto_0.1
+  ent_coef: auto_0.005
   net_arch: [256, 256]
 curriculum:
   start_level: 0.5
   promote_eta: 0.0
 eval:
-  every_steps: 10000
+  every_steps: 5000
   episodes: 2
   seconds: 10.0
 demonstrations:
   controller: level
   steps: 20000
-  action_noise: 0.05
+  action_noise: 0.3
   bc_steps: 3000
-  critic_warmup_steps: 3000
+  critic_warmup_steps: 5000

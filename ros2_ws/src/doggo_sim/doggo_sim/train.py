@@ -68,6 +68,7 @@ DEFAULTS: dict[str, Any] = {
         "ent_coef": "auto_0.1",
         "net_arch": [256, 256],
         "initial_log_std": -2.0,
+        "actor_lr_scale": 1.0,
     },
     "eval": {"every_steps": 10_000, "episodes": 2, "seconds": 10.0},
     # Optional warm start (off by default): transitions of a baseline controller put into the
@@ -81,6 +82,21 @@ DEFAULTS: dict[str, Any] = {
     },
     "checkpoint_every_steps": 25_000,
 }
+
+
+class WarmStartSAC(SAC):
+    """SB3 SAC whose actor learns at ``actor_lr_scale`` times the critic's learning rate.
+
+    A warm-started actor is already good; with the critic's rate it follows the young critic's
+    extrapolation errors and collapses within a few thousand updates (seen in our runs).
+    """
+
+    actor_lr_scale: float = 1.0
+
+    def _update_learning_rate(self, optimizers) -> None:  # type: ignore[override]
+        super()._update_learning_rate(optimizers)
+        for group in self.actor.optimizer.param_groups:
+            group["lr"] *= self.actor_lr_scale
 
 
 def deep_update(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
@@ -313,8 +329,9 @@ def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
     actions, observations = [], []
     for _ in range(int(demo["steps"])):
         raw = obs * obs_scale + offset  # back to contract units for the controller
-        a = np.clip((ctrl(raw) - nominal) / scale, -0.999, 0.999)
-        a = np.clip(a + float(demo["action_noise"]) * rng.standard_normal(a.shape), -0.999, 0.999)
+        clean = np.clip((ctrl(raw) - nominal) / scale, -0.999, 0.999)
+        noise = float(demo["action_noise"]) * rng.standard_normal(clean.shape)
+        a = np.clip(clean + noise, -0.999, 0.999)
         nxt, r, term, trunc, info = env.step(a)
         model.replay_buffer.add(
             obs[None],
@@ -324,8 +341,10 @@ def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
             np.array([term]),
             [{"TimeLimit.truncated": trunc and not term}],
         )
+        # The buffer holds the executed (noisy) action, so the critic sees the action space
+        # around the controller; behaviour cloning regresses onto the clean action.
         observations.append(obs)
-        actions.append(a)
+        actions.append(clean)
         obs = nxt
         if term or trunc:
             obs, _ = env.reset()
@@ -334,7 +353,9 @@ def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
     warmup = int(demo.get("critic_warmup_steps", 0))
     steps_bc = int(demo["bc_steps"])
     if steps_bc > 0:
-        _behaviour_clone(model, observations, actions, steps_bc)
+        _behaviour_clone(
+            model, observations, actions, steps_bc, float(cfg["sac"].get("initial_log_std", -2.0))
+        )
     if warmup > 0:
         # Policy evaluation of the warm-started actor: critic (and entropy) updates only, so
         # the first actor updates follow a critic that already knows these actions.
@@ -352,7 +373,11 @@ def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
 
 
 def _behaviour_clone(
-    model: SAC, observations: list[np.ndarray], actions: list[np.ndarray], steps: int
+    model: SAC,
+    observations: list[np.ndarray],
+    actions: list[np.ndarray],
+    steps: int,
+    initial_log_std: float = -2.0,
 ) -> None:
     """Regress the actor's deterministic action onto the demonstrations (MSE)."""
     x = torch.as_tensor(np.array(observations), dtype=torch.float32)
@@ -360,8 +385,12 @@ def _behaviour_clone(
     opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
     for _ in range(steps):
         idx = torch.randint(0, len(x), (256,))
-        pred = model.actor(x[idx], deterministic=True)
-        loss = torch.nn.functional.mse_loss(pred, y[idx])
+        mean, log_std, _ = model.actor.get_action_dist_params(x[idx])
+        # The mean follows the controller; the Gaussian head's log std is held at its initial
+        # value (otherwise the untouched head drifts with the features BC shapes, and the
+        # stochastic policy SAC then evaluates and explores with is far wider than intended).
+        loss = torch.nn.functional.mse_loss(torch.tanh(mean), y[idx])
+        loss = loss + 0.1 * torch.mean((log_std - initial_log_std) ** 2)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -390,13 +419,14 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
     sac = dict(cfg["sac"])
     net_arch = list(sac.pop("net_arch"))
     initial_log_std = float(sac.pop("initial_log_std"))
+    WarmStartSAC.actor_lr_scale = float(sac.pop("actor_lr_scale"))
     ck = run_dir / "checkpoints" / "latest_model.zip"
     if resume and ck.exists():
-        model = SAC.load(ck, env=env, tensorboard_log=str(run_dir / "tb"))
+        model = WarmStartSAC.load(ck, env=env, tensorboard_log=str(run_dir / "tb"))
         model.load_replay_buffer(run_dir / "checkpoints" / "latest_buffer.pkl")
         reset = False
     else:
-        model = SAC(
+        model = WarmStartSAC(
             "MlpPolicy",
             env,
             seed=int(cfg["seed"]),
