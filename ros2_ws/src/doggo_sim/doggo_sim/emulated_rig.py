@@ -98,6 +98,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+#: Python thread switch interval of the rig process [s] (default 0.005).
+GIL_SWITCH_INTERVAL_S = 0.001
+
+
 class EmulatedRigProcess:
     """Builds and runs everything of the module docstring."""
 
@@ -229,6 +233,10 @@ class EmulatedRigProcess:
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point ``emulated_rig``."""
+    # Physics, four board threads, the Due's pty thread and the executor threads share one
+    # GIL: with the default 5 ms switch interval a thread waiting for the GIL can stall a
+    # whole control period, and the topics drop to a fraction of their rate.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     argv = list(sys.argv if argv is None else argv)
     ros_args = argv[:1]
     if "--ros-args" in argv:

@@ -79,6 +79,7 @@ DEFAULTS: dict[str, Any] = {
         "action_noise": 0.1,
         "bc_steps": 0,
         "critic_warmup_steps": 0,
+        "level_gains": {},
     },
     "checkpoint_every_steps": 25_000,
 }
@@ -314,12 +315,12 @@ class TrainingMonitor(BaseCallback):
 def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
     """Fill the replay buffer with a baseline controller's transitions; optional BC of the actor."""
     from doggo_policy import contract
-    from doggo_sim.baselines import LevelController
+    from doggo_sim.baselines import LevelController, LevelGains
 
     demo = cfg["demonstrations"]
     if demo["controller"] != "level":
         raise ValueError(f"unknown demonstration controller {demo['controller']!r}")
-    ctrl = LevelController()
+    ctrl = LevelController(LevelGains(**demo.get("level_gains", {})))
     rng = np.random.default_rng(int(cfg["seed"]) + 99)
     nominal = np.array(contract.NOMINAL_POSITIONS)
     scale = np.array(contract.ACTION_SCALE_RAD)
