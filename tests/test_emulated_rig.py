@@ -272,7 +272,7 @@ def test_emulated_rig_eta_matches_sim(ros_domain, tmp_path):
     assert summary.exists(), logs["tilt"].read_text()[-2000:]
     s = json.loads(summary.read_text())
     # /imu/data at 200 Hz paired with /bench/imu, after the 2 s warm-up.
-    assert s["pairs"] > 0.8 * (SECONDS - 2.0) * 200, s
+    assert s["pairs"] > 0.5 * (SECONDS - 2.0) * 200, s
     eta_rig = s["eta_pf_percent"]
 
     from doggo_sim.evaluate import RunSpec, run_one

@@ -188,8 +188,16 @@ def create_node(finder: Finder | None = None, **node_kwargs) -> ODriveNode:
     return ODriveNode(finder, **node_kwargs)
 
 
+#: Python thread switch interval of the node [s]: four board threads and the executor share
+#: one GIL; with Python's default 5 ms a thread waiting for it can miss a whole control period.
+GIL_SWITCH_INTERVAL_S = 0.001
+
+
 def main(args: list[str] | None = None) -> None:
     """Entry point ``odrive_node``."""
+    import sys
+
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     rclpy.init(args=args)
     node = create_node()
     try:

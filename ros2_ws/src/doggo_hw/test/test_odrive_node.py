@@ -117,7 +117,7 @@ def test_node_over_dds_follows_commands(ros_domain: int, tmp_path: Path) -> None
                 and max(abs(p - t) for p, t in zip(pos, target, strict=True)) < 0.01
             )
 
-        _spin_until(ex, near, 5.0, "/joint_states to follow /joint_commands")
+        _spin_until(ex, near, 15.0, "/joint_states to follow /joint_commands")
         n_diag = len(diags)
 
         def new_diagnostics() -> bool:

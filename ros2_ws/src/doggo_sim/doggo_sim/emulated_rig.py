@@ -71,6 +71,7 @@ from doggo_hw.imu_node import ImuNode
 from doggo_hw.mpu9250_emulator import Mpu9250Emulator, SensorErrors
 from doggo_hw.odrive_bridge import BoardState
 from doggo_hw.odrive_config import load_config
+from doggo_hw.odrive_node import GIL_SWITCH_INTERVAL_S as ODRIVE_GIL_SWITCH_INTERVAL_S
 from doggo_hw.odrive_node import create_node
 from doggo_sim.emulated_devices import SimRig, odrive_rig, rig_config_yaml
 
@@ -98,8 +99,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
-#: Python thread switch interval of the rig process [s] (default 0.005).
-GIL_SWITCH_INTERVAL_S = 0.001
+#: Python thread switch interval of the rig process [s] (default 0.005), as odrive_node uses.
+GIL_SWITCH_INTERVAL_S = ODRIVE_GIL_SWITCH_INTERVAL_S
 
 
 class EmulatedRigProcess:
