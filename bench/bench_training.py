@@ -1,6 +1,7 @@
 """Training-time benchmark: wall time to first reach eta_PF >= 70.5 % at the training condition
 with the default config, and stock SB3 SAC (its defaults, the paper's 2x256 network, Eq. 2
-reward, the paper's noise and curriculum) on the same env for the same wall-time budget.
+reward, the paper's noise and curriculum) on the same env for the whole wall-time budget
+(``--budget-s``, default the 20-minute target).
 Prints both eta curves side by side, env steps/s and gradient updates/s; asserts nothing.
 
     . scripts/env.sh && python bench/bench_training.py [--budget-s 1200] [--eval-every 5000]
@@ -109,7 +110,8 @@ def main() -> None:
     torch.set_num_threads(1)
     run_dir = Path(mkdtemp(prefix="bench-train-"))
     rows_ours = ours(args.budget_s, args.eval_every, run_dir)
-    budget = rows_ours[-1][0] if rows_ours else args.budget_s
+    # Stock SB3 gets the whole budget (the target time), not just the time ours needed.
+    budget = args.budget_s
     rows_stock, steps, updates = stock(budget, args.eval_every)
     print(
         f"{'ours wall_s':>11} {'steps':>7} {'eta%':>7} | {'SB3 wall_s':>10} {'steps':>7} {'eta%':>7}"
