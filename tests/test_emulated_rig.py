@@ -271,8 +271,11 @@ def test_emulated_rig_eta_matches_sim(ros_domain, tmp_path):
         _stop(balance)
     assert summary.exists(), logs["tilt"].read_text()[-2000:]
     s = json.loads(summary.read_text())
-    # /imu/data at 200 Hz paired with /bench/imu, after the 2 s warm-up.
-    assert s["pairs"] > 0.5 * (SECONDS - 2.0) * 200, s
+    # /imu/data (200 Hz nominal) paired with /bench/imu after the 2 s warm-up.  The pair rate
+    # is a load-dependent figure (87-190 pairs/s seen on this 2-core machine, lowest while the
+    # rest of the suite runs), so the test only asks for enough pairs to make the mean tilts
+    # meaningful (40/s); the rate itself is printed below.
+    assert s["pairs"] > 0.2 * (SECONDS - 2.0) * 200, s
     eta_rig = s["eta_pf_percent"]
 
     from doggo_sim.evaluate import RunSpec, run_one
@@ -284,7 +287,7 @@ def test_emulated_rig_eta_matches_sim(ros_domain, tmp_path):
     )
     print(
         f"emulated rig: eta_PF {eta_rig:.2f} % (robot {s['mean_tilt_robot_deg']:.3f} deg, bench "
-        f"{s['mean_tilt_bench_deg']:.3f} deg, {s['pairs']} pairs); sim run_one: eta_PF "
+        f"{s['mean_tilt_bench_deg']:.3f} deg, {s['pairs']} pairs = {s['pairs'] / (SECONDS - 2.0):.0f}/s); sim run_one: eta_PF "
         f"{ref.eta_pf:.2f} % (robot {ref.mean_tilt_deg:.3f} deg, bench "
         f"{ref.mean_bench_tilt_deg:.3f} deg, fell {ref.fell})"
     )
