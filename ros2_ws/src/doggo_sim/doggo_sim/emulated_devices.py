@@ -144,8 +144,12 @@ class SimRig:
         stand: bool = False,
         stand_height_m: float = 0.15,
         settle_s: float = 0.5,
+        shared: Any = None,
     ) -> None:
         self.world = world or DoggoWorld(SimConfig())
+        #: Optional :class:`~doggo_sim.rig_shared_state.SharedRigState`: joint targets come
+        #: from it and every snapshot goes to it (device processes of ``emulated_rig``).
+        self.shared = shared
         self.dt = self.world.cfg.control_dt
         self.geometry: BenchGeometry = self.world.cfg.bench_geometry
         self.lock = threading.Lock()
@@ -173,6 +177,8 @@ class SimRig:
         self._prev_platform_v = np.asarray(w.platform_state()[2])
         self._prev_strokes = np.asarray(self._measured_strokes())
         self._snap = self._make_snapshot(first=True)
+        if self.shared is not None:
+            self.shared.publish(self._snap)
 
     # ------------------------------------------------------------------ commands
     def set_joint_target(self, index: int, joint_rad: float) -> None:
@@ -240,6 +246,8 @@ class SimRig:
         """One control period: copy the commands, step the world, publish the snapshot."""
         now = time.monotonic()
         with self.lock:
+            if self.shared is not None:
+                self._targets = self.shared.joint_targets()
             targets = np.array(self._targets)
             pos, vel, stamp = self._bench_cmd
         # Strokes for the end of this period, from the Due's latest planned motion.
@@ -252,6 +260,8 @@ class SimRig:
         snap = self._make_snapshot()
         with self.lock:
             self._snap = snap
+        if self.shared is not None:
+            self.shared.publish(snap)
         return snap
 
     def start(self) -> SimRig:

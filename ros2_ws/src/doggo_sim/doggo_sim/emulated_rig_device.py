@@ -1,0 +1,156 @@
+"""One device process of ``emulated_rig``: a hardware node, unchanged, on its emulated device.
+
+``python -m doggo_sim.emulated_rig_device {imu,odrive,bench} --shm NAME [options] [--ros-args ...]``
+(started by ``emulated_rig``, not by users).  Each process is what runs on the robot, the
+node of ``doggo_hw`` or ``bench_driver`` in its own interpreter, with the device below it
+emulated at its lowest interface:
+
+* ``imu``: :class:`doggo_hw.imu_node.ImuNode` on an :class:`~doggo_hw.mpu9250_emulator.
+  Mpu9250Emulator` (SMBus register map) whose motion is the shared trunk state;
+* ``odrive``: ``odrive_node`` on an :class:`~doggo_hw.odrive_emulator.EmulatedRig` (object
+  tree of four boards) whose axis plants are :class:`~doggo_sim.emulated_devices.
+  SimMotorPlant` on the shared state (they write the joint targets back);
+* ``bench``: :class:`bench_driver.bench_node.BenchNode` on the Due emulator's pseudo-terminal
+  (``--port``), started when the physics process raises the ``bench_start`` flag.
+
+The process reports readiness through the shared status flags, ignores SIGINT (the physics
+process orders the shutdown, so the bench stops and the ODrive axes go idle first) and exits,
+destroying its node (bench: STOP; ODrive: every axis idle), when the ``stop`` flag is raised,
+on SIGTERM, or when its parent process has gone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from doggo_sim.rig_shared_state import SharedRigState
+
+#: MPU9250 imperfections of the emulated chip (a constant gyro bias the node must remove).
+IMU_ERRORS = dict(gyro_bias=(0.004, -0.006, 0.002), gyro_noise_std=0.001, accel_noise_std=0.01)
+DEVICES = ("imu", "odrive", "bench")
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="emulated_rig_device")
+    ap.add_argument("device", choices=DEVICES)
+    ap.add_argument("--shm", required=True, help="SharedRigState segment name")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--config", default="", help="odrive: the ODrive YAML")
+    ap.add_argument("--port", default="", help="bench: the Due's serial port")
+    ap.add_argument("--delta-deg-s", type=float, default=100.0)
+    ap.add_argument("--epsilon-deg", type=float, default=90.0)
+    ap.add_argument("--fade-s", type=float, default=1.0)
+    ap.add_argument("--hinge-radius-m", type=float, default=0.0)
+    return ap.parse_args(argv)
+
+
+def _make_node(args: argparse.Namespace, shared: SharedRigState, context):
+    """The device's node and a ``status()`` callable that updates the shared flags."""
+    if args.device == "imu":
+        from doggo_hw.imu_node import ImuNode
+        from doggo_hw.mpu9250_emulator import Mpu9250Emulator, SensorErrors
+
+        chip = Mpu9250Emulator(
+            shared.imu_motion,
+            clock=time.monotonic,
+            errors=SensorErrors(**IMU_ERRORS),  # type: ignore[arg-type]
+            seed=args.seed,
+        )
+        node = ImuNode(bus_factory=lambda _cfg: chip, context=context)
+
+        def status() -> None:
+            shared.set_flag("imu_running", float(node.state == "running"))
+
+        return node, status
+    if args.device == "odrive":
+        from doggo_hw.odrive_bridge import BoardState
+        from doggo_hw.odrive_config import load_config
+        from doggo_hw.odrive_node import GIL_SWITCH_INTERVAL_S, create_node
+        from doggo_sim.emulated_devices import odrive_rig
+
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)  # as odrive_node's own main does
+        boards = odrive_rig(shared, load_config(args.config))  # type: ignore[arg-type]
+        node = create_node(
+            boards.finder,
+            context=context,
+            parameter_overrides=[Parameter("config", value=args.config)],
+        )
+        healthy = (BoardState.ACTIVE, BoardState.HOLD, BoardState.IDLE)
+
+        def status() -> None:
+            st = node.bridge.status()
+            shared.set_flag(
+                "odrive_ready", float(all(s.connected and s.state in healthy for s in st))
+            )
+            shared.set_flag("odrive_fault", float(any(s.state == BoardState.FAULT for s in st)))
+
+        return node, status
+    from bench_driver.bench_node import BenchNode
+
+    overrides = [
+        Parameter("port", value=args.port),
+        Parameter("auto_start", value=False),
+        Parameter("delta_deg_s", value=float(args.delta_deg_s)),
+        Parameter("epsilon_deg", value=float(args.epsilon_deg)),
+        Parameter("seed", value=int(args.seed)),
+        Parameter("fade_s", value=float(args.fade_s)),
+    ]
+    if args.hinge_radius_m > 0:
+        overrides.append(Parameter("hinge_radius_m", value=float(args.hinge_radius_m)))
+    node = BenchNode(context=context, parameter_overrides=overrides)
+
+    def status() -> None:
+        if shared.flag("bench_start") and not node.link.want_running:
+            node.link.want_running = True  # what auto_start does, deferred
+        shared.set_flag("bench_streaming", float(node.link.streaming))
+
+    return node, status
+
+
+def run(argv: list[str]) -> int:
+    """Run one device process until the stop flag, SIGTERM or the parent's exit."""
+    ros_args = argv[:1]
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        ros_args, argv = argv[:1] + argv[i:], argv[:i]
+    args = parse_args(argv[1:])
+    parent = os.getppid()
+    terminated: list[int] = []
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, lambda s, _f: terminated.append(s))
+    shared = SharedRigState(args.shm)
+    context = rclpy.Context()
+    rclpy.init(args=ros_args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        node, status = _make_node(args, shared, context)
+        shared.set_flag(f"{args.device}_pid", float(os.getpid()))
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        next_status = 0.0
+        while not terminated and not shared.flag("stop") and os.getppid() == parent:
+            executor.spin_once(timeout_sec=0.01)
+            now = time.monotonic()
+            if now >= next_status:
+                status()
+                next_status = now + 0.02
+        executor.remove_node(node)
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()  # bench: STOP and close; odrive: every axis idle
+        rclpy.try_shutdown(context=context)
+        shared.close()
+
+
+if __name__ == "__main__":
+    raise SystemExit(run(sys.argv))
