@@ -80,6 +80,9 @@ DEFAULTS: dict[str, Any] = {
         "bc_steps": 0,
         "critic_warmup_steps": 0,
         "level_gains": {},
+        #: Weight of a behaviour-cloning term kept in every SAC actor update (TD3+BC style,
+        #: scaled by the critic's mean |Q| on the demonstrations); 0 = plain SAC.
+        "bc_weight": 0.0,
     },
     "checkpoint_every_steps": 25_000,
 }
@@ -312,6 +315,52 @@ class TrainingMonitor(BaseCallback):
             self.bar.close()
 
 
+class BCRegularizedOptimizer:
+    """The actor's optimizer with a behaviour-cloning term added to each SAC actor step.
+
+    SB3's SAC calls ``actor.optimizer.zero_grad()``, back-propagates its actor loss and calls
+    ``step()``; before the real step this adds the gradient of
+    ``weight * mean|Q(s, a_demo)| * MSE(tanh(mean(s)), a_demo)`` on a demonstration batch, the
+    TD3+BC actor objective (Fujimoto & Gu, 2021) with SAC's loss in place of TD3's.  The |Q|
+    scale keeps the two terms comparable as the critic's values grow.  Everything else
+    (``param_groups``, ``state_dict`` ...) is the wrapped optimizer's, so SB3's learning-rate
+    schedule, saving and loading see a plain optimizer.
+    """
+
+    def __init__(
+        self,
+        model: SAC,
+        optimizer: torch.optim.Optimizer,
+        observations: np.ndarray,
+        actions: np.ndarray,
+        weight: float,
+        batch_size: int = 256,
+    ) -> None:
+        self._model = model
+        self._opt = optimizer
+        self._x = torch.as_tensor(observations, dtype=torch.float32)
+        self._y = torch.as_tensor(actions, dtype=torch.float32)
+        self.weight = float(weight)
+        self.batch_size = int(batch_size)
+        self.last_bc_loss = float("nan")
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._opt, name)
+
+    def step(self, closure: Any = None) -> Any:
+        params = [p for g in self._opt.param_groups for p in g["params"]]
+        if self.weight > 0.0 and any(p.requires_grad for p in params):
+            idx = torch.randint(0, len(self._x), (self.batch_size,))
+            x, y = self._x[idx], self._y[idx]
+            with torch.no_grad():
+                q = torch.cat(self._model.critic(x, y), dim=1).min(dim=1).values.abs().mean()
+            mean, _, _ = self._model.actor.get_action_dist_params(x)
+            bc = torch.nn.functional.mse_loss(torch.tanh(mean), y)
+            (self.weight * q * bc).backward()
+            self.last_bc_loss = float(bc.item())
+        return self._opt.step(closure)
+
+
 def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
     """Fill the replay buffer with a baseline controller's transitions; optional BC of the actor."""
     from doggo_policy import contract
@@ -351,6 +400,18 @@ def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
             obs, _ = env.reset()
             ctrl.reset()
     model.num_timesteps = 0
+    if float(demo.get("bc_weight", 0.0)) > 0.0:
+        model.actor.optimizer = BCRegularizedOptimizer(  # type: ignore[assignment]
+            model,
+            model.actor.optimizer,
+            np.array(observations),
+            np.array(actions),
+            float(demo["bc_weight"]),
+            model.batch_size,
+        )
+        demos_path = getattr(model, "demos_path", None)
+        if demos_path is not None:  # for --resume
+            np.savez(demos_path, observations=np.array(observations), actions=np.array(actions))
     warmup = int(demo.get("critic_warmup_steps", 0))
     steps_bc = int(demo["bc_steps"])
     if steps_bc > 0:
@@ -425,6 +486,17 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
     if resume and ck.exists():
         model = WarmStartSAC.load(ck, env=env, tensorboard_log=str(run_dir / "tb"))
         model.load_replay_buffer(run_dir / "checkpoints" / "latest_buffer.pkl")
+        demos = run_dir / "checkpoints" / "demonstrations.npz"
+        if float(cfg["demonstrations"].get("bc_weight", 0.0)) > 0.0 and demos.exists():
+            with np.load(demos) as d:
+                model.actor.optimizer = BCRegularizedOptimizer(  # type: ignore[assignment]
+                    model,
+                    model.actor.optimizer,
+                    d["observations"],
+                    d["actions"],
+                    float(cfg["demonstrations"]["bc_weight"]),
+                    model.batch_size,
+                )
         reset = False
     else:
         model = WarmStartSAC(
@@ -451,6 +523,8 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
             mu.bias.zero_()
         reset = True
     start = time.time()
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    model.demos_path = run_dir / "checkpoints" / "demonstrations.npz"  # type: ignore[attr-defined]
     if reset and cfg["demonstrations"].get("controller"):
         add_demonstrations(model, env, cfg)
     cb = TrainingMonitor(cfg, run_dir, start, quiet)

@@ -89,3 +89,40 @@ def test_foreign_file_refused(tmp_path):
     torch.jit.save(m, str(path))
     with pytest.raises(PolicyFileError, match="not a Doggo policy file"):
         load_policy(path)
+
+
+def test_bc_regularized_actor_step_pulls_toward_demonstrations(tmp_path):
+    """With the behaviour-cloning term, one actor step on a zero SAC gradient moves the actor's
+    mean toward the demonstrated actions; with weight 0 it changes nothing.  The wrapper is
+    transparent to SB3 (learning rate schedule, state_dict)."""
+    from stable_baselines3 import SAC
+
+    from doggo_sim.train import BCRegularizedOptimizer, NormalizedObservation, make_env
+
+    cfg = load_config(_tiny_overrides(tmp_path))
+    env = NormalizedObservation(make_env(cfg))
+    model = SAC("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [32, 32]})
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(512, contract.OBSERVATION_SIZE)).astype(np.float32)
+    demo = np.full((512, contract.NUM_JOINTS), 0.5, dtype=np.float32)
+
+    def bc_error() -> float:
+        with torch.no_grad():
+            mean, _, _ = model.actor.get_action_dist_params(torch.as_tensor(obs))
+            return float(torch.mean((torch.tanh(mean) - torch.as_tensor(demo)) ** 2))
+
+    for weight, should_move in ((0.0, False), (50.0, True)):
+        opt = BCRegularizedOptimizer(model, model.actor.optimizer, obs, demo, weight, 256)
+        before = bc_error()
+        for _ in range(60):
+            opt.zero_grad()
+            opt.step()
+        after = bc_error()
+        if should_move:
+            assert after < 0.7 * before, (before, after)
+            assert np.isfinite(opt.last_bc_loss)
+        else:
+            assert after == pytest.approx(before, abs=1e-9)
+        assert opt.param_groups is model.actor.optimizer.param_groups
+        assert "state" in opt.state_dict()
+    env.close()
