@@ -209,6 +209,7 @@ def test_closed_loop_matches_evaluate_and_records_every_period(graph, policy_pat
         duration_s=SIM_SECONDS,
         startup_timeout_s=30.0,
         wait_for_nodes=["balance", "record", "tilt_monitor"],
+        start_delay_s=1.0,  # the recorder must also match balance's /joint_commands
         summary_json=str(sim_json),
     )
     # The in-process reference runs while the node processes start up.

@@ -19,6 +19,8 @@
     <param name="delta_deg_s" value="$(var delta_deg_s)"/>
     <param name="epsilon_deg" value="$(var epsilon_deg)"/>
     <param name="disturbance" value="$(var disturbance)"/>
+    <!-- 1 s after the controller matched, so that the recorder also matches balance's commands -->
+    <param name="start_delay_s" value="1.0"/>
     <param name="seed" value="$(var seed)"/>
     <param name="lockstep" value="$(var lockstep)"/>
   </node>

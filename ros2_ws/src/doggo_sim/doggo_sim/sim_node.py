@@ -41,7 +41,9 @@ Stepping modes:
 Start-up waits (at most ``startup_timeout_s`` of wall time) until a /joint_commands publisher
 is matched, every node publishing /joint_commands subscribes /joint_states and /imu/data,
 every node named in ``wait_for_nodes`` subscribes one of the node's topics, and every subscriber the
-graph shows on the node's topics is matched, so the controller sees the first period.
+graph shows on the node's topics is matched, so the controller sees the first period; then it
+waits ``start_delay_s`` more (default 0), so that a recorder can match the controller's
+/joint_commands publisher too (a match this node cannot observe).
 
 Falls (env termination, trunk tilt >= 90 deg) and episode ends (``episode_seconds``, 0 =
 none) are logged, reported and followed by an env reset (new episode; sim time keeps running
@@ -189,6 +191,7 @@ class SimNode(Node):
         self.declare_parameter("duration_s", 0.0, dyn)
         self.declare_parameter("episode_seconds", 0.0, ro)
         self.declare_parameter("startup_timeout_s", 10.0, dyn)
+        self.declare_parameter("start_delay_s", 0.0, ro)
         self.declare_parameter(
             "wait_for_nodes", Parameter.Type.STRING_ARRAY, ParameterDescriptor(read_only=True)
         )
@@ -209,6 +212,7 @@ class SimNode(Node):
         self.startup_timeout_s = self._non_negative(
             "startup_timeout_s", p("startup_timeout_s").value
         )
+        self.start_delay_s = self._non_negative("start_delay_s", p("start_delay_s").value)
         self.diagnostics_period_s = self._positive(
             "diagnostics_period_s", p("diagnostics_period_s").value
         )
@@ -715,7 +719,13 @@ class SimNode(Node):
             if ready:
                 self.get_logger().info(
                     f"controller matched after {time.monotonic() - t0:.2f} s; starting"
+                    + (f" in {self.start_delay_s:g} s" if self.start_delay_s > 0 else "")
                 )
+                # Third-party subscribers (a recorder) must also match the controller's own
+                # publishers, which this node cannot observe: give discovery that time.
+                t_start = time.monotonic() + self.start_delay_s
+                while time.monotonic() < t_start and not self.stop_requested:
+                    self.executor_.spin_once(timeout_sec=min(0.02, t_start - time.monotonic()))
                 return True
             now = time.monotonic()
             if now >= deadline:
