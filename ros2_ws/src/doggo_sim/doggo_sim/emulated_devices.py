@@ -40,6 +40,7 @@ import yaml
 from bench_driver.due_emulator import BenchSample
 from bench_driver.profiles import BenchGeometry, strokes_for_pose
 from doggo_policy import contract
+from doggo_sim.rig_shared_state import Snapshot
 from doggo_sim.world import DoggoWorld, SimConfig
 
 #: Per-joint (direction, zero_offset_turns) of the rig's ODrive configuration: mixed signs and
@@ -79,25 +80,6 @@ def rig_config_yaml(
         "# Emulated rig: doggo_hw/config/odrive.yaml with non-trivial directions and offsets\n"
         + yaml.safe_dump(data, sort_keys=False)
     )
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """Everything the devices measure, at the end of one physics tick (SI units)."""
-
-    step: int
-    sim_time_s: float
-    wall_time_s: float  #: time.monotonic() when the snapshot was published
-    q: tuple[float, ...]  #: joint positions [rad], contract order
-    dq: tuple[float, ...]  #: joint velocities [rad/s]
-    tau: tuple[float, ...]  #: link-side joint torques [N·m] (mean over the period)
-    trunk_quat: tuple[float, float, float, float]  #: x, y, z, w in the world
-    trunk_omega_body: tuple[float, float, float]  #: rad/s, trunk frame
-    trunk_accel_world: tuple[float, float, float]  #: m/s^2, world frame, gravity excluded
-    strokes: tuple[float, float, float]  #: measured actuator strokes [m]
-    stroke_rates: tuple[float, float, float]  #: [m/s]
-    platform_specific_force: tuple[float, float, float]  #: m/s^2, platform frame
-    platform_gyro: tuple[float, float, float]  #: rad/s, platform frame
 
 
 class ExternalStrokes:
@@ -297,8 +279,7 @@ class SimRig:
     # ------------------------------------------------------------------ device hooks
     def imu_motion(self, _t: float) -> tuple[tuple[float, ...], ...]:
         """``Mpu9250Emulator`` motion: (q_xyzw, omega sensor frame, accel world)."""
-        s = self.snapshot()
-        return s.trunk_quat, s.trunk_omega_body, s.trunk_accel_world
+        return self.snapshot().imu_motion()
 
     def bench_measure(self, _t: float, pos: Any, vel: Any, _acc: Any) -> BenchSample:
         """``DueEmulator`` measure: planned stepper motion in, simulated platform out."""

@@ -133,7 +133,6 @@ def run(argv: list[str]) -> int:
     node = None
     try:
         node, status = _make_node(args, shared, context)
-        shared.set_flag(f"{args.device}_pid", float(os.getpid()))
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         next_status = 0.0

@@ -3,7 +3,7 @@
 On the robot the IMU, ODrive and bench nodes are separate processes; in ``emulated_rig`` they
 are too, so that they do not share one interpreter lock with the physics.  The physics
 process owns a :class:`~doggo_sim.emulated_devices.SimRig` and publishes each tick's
-:class:`~doggo_sim.emulated_devices.Snapshot` here; the device processes read it and write
+:class:`Snapshot` here; the device processes read it and write
 the ODrive axes' joint targets back.  No rclpy and no pybullet here.
 
 Layout (float64 words): a sequence counter, the snapshot fields, the 8 joint targets and a
@@ -16,15 +16,36 @@ as one aligned 8-byte store, which x86-64 and AArch64 make atomic.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from multiprocessing import shared_memory
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from doggo_policy import contract
 
-if TYPE_CHECKING:
-    from doggo_sim.emulated_devices import Snapshot
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Everything the devices measure, at the end of one physics tick (SI units)."""
+
+    step: int
+    sim_time_s: float
+    wall_time_s: float  #: time.monotonic() when the snapshot was published
+    q: tuple[float, ...]  #: joint positions [rad], contract order
+    dq: tuple[float, ...]  #: joint velocities [rad/s]
+    tau: tuple[float, ...]  #: link-side joint torques [N·m] (mean over the period)
+    trunk_quat: tuple[float, float, float, float]  #: x, y, z, w in the world
+    trunk_omega_body: tuple[float, float, float]  #: rad/s, trunk frame
+    trunk_accel_world: tuple[float, float, float]  #: m/s^2, world frame, gravity excluded
+    strokes: tuple[float, float, float]  #: measured actuator strokes [m]
+    stroke_rates: tuple[float, float, float]  #: [m/s]
+    platform_specific_force: tuple[float, float, float]  #: m/s^2, platform frame
+    platform_gyro: tuple[float, float, float]  #: rad/s, platform frame
+
+    def imu_motion(self) -> tuple[tuple[float, ...], ...]:
+        """``Mpu9250Emulator`` motion: (q_xyzw, omega sensor frame, accel world)."""
+        return self.trunk_quat, self.trunk_omega_body, self.trunk_accel_world
+
 
 _N = contract.NUM_JOINTS
 #: Snapshot fields in order, with their lengths.
@@ -54,9 +75,6 @@ FLAGS = (
     "odrive_fault",  #: ODrive process: a board is in FAULT
     "bench_start",  #: physics process -> bench process: start streaming
     "bench_streaming",  #: bench process: the Due streams the profile
-    "imu_pid",
-    "odrive_pid",
-    "bench_pid",
 )
 _FLAGS = _TARGETS + _N
 _WORDS = _FLAGS + len(FLAGS)
@@ -113,8 +131,6 @@ class SharedRigState:
 
     def snapshot(self) -> Snapshot:
         """The latest consistent snapshot."""
-        from doggo_sim.emulated_devices import Snapshot
-
         w = self._w
         while True:
             seq = w[0]
@@ -151,8 +167,7 @@ class SharedRigState:
 
     def imu_motion(self, _t: float) -> tuple[tuple[float, ...], ...]:
         """``Mpu9250Emulator`` motion: (q_xyzw, omega sensor frame, accel world)."""
-        s = self.snapshot()
-        return s.trunk_quat, s.trunk_omega_body, s.trunk_accel_world
+        return self.snapshot().imu_motion()
 
     # ------------------------------------------------------------------ flags
     def flag(self, name: str) -> float:

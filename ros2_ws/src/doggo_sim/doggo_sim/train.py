@@ -361,8 +361,25 @@ class BCRegularizedOptimizer:
         return self._opt.step(closure)
 
 
-def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
-    """Fill the replay buffer with a baseline controller's transitions; optional BC of the actor."""
+def install_bc_term(model: SAC, cfg: dict[str, Any], demos_path: Path) -> None:
+    """Wrap the actor's optimizer in :class:`BCRegularizedOptimizer` when ``bc_weight`` > 0."""
+    weight = float(cfg["demonstrations"].get("bc_weight", 0.0))
+    if weight <= 0.0 or not demos_path.exists():
+        return
+    with np.load(demos_path) as d:
+        model.actor.optimizer = BCRegularizedOptimizer(  # type: ignore[assignment]
+            model, model.actor.optimizer, d["observations"], d["actions"], weight, model.batch_size
+        )
+
+
+def add_demonstrations(
+    model: SAC, env: gym.Env, cfg: dict[str, Any], demos_path: Path | None = None
+) -> None:
+    """Fill the replay buffer with a baseline controller's transitions; optional BC of the actor.
+
+    With ``demonstrations.bc_weight`` > 0 the clean demonstrations are saved to ``demos_path``
+    for :func:`install_bc_term`.
+    """
     from doggo_policy import contract
     from doggo_sim.baselines import LevelController, LevelGains
 
@@ -400,18 +417,10 @@ def add_demonstrations(model: SAC, env: gym.Env, cfg: dict[str, Any]) -> None:
             obs, _ = env.reset()
             ctrl.reset()
     model.num_timesteps = 0
-    if float(demo.get("bc_weight", 0.0)) > 0.0:
-        model.actor.optimizer = BCRegularizedOptimizer(  # type: ignore[assignment]
-            model,
-            model.actor.optimizer,
-            np.array(observations),
-            np.array(actions),
-            float(demo["bc_weight"]),
-            model.batch_size,
-        )
-        demos_path = getattr(model, "demos_path", None)
-        if demos_path is not None:  # for --resume
-            np.savez(demos_path, observations=np.array(observations), actions=np.array(actions))
+    if demos_path is not None and float(demo.get("bc_weight", 0.0)) > 0.0:
+        # The clean demonstrations of the behaviour-cloning term (kept for --resume).
+        demos_path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(demos_path, observations=np.array(observations), actions=np.array(actions))
     warmup = int(demo.get("critic_warmup_steps", 0))
     steps_bc = int(demo["bc_steps"])
     if steps_bc > 0:
@@ -486,17 +495,6 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
     if resume and ck.exists():
         model = WarmStartSAC.load(ck, env=env, tensorboard_log=str(run_dir / "tb"))
         model.load_replay_buffer(run_dir / "checkpoints" / "latest_buffer.pkl")
-        demos = run_dir / "checkpoints" / "demonstrations.npz"
-        if float(cfg["demonstrations"].get("bc_weight", 0.0)) > 0.0 and demos.exists():
-            with np.load(demos) as d:
-                model.actor.optimizer = BCRegularizedOptimizer(  # type: ignore[assignment]
-                    model,
-                    model.actor.optimizer,
-                    d["observations"],
-                    d["actions"],
-                    float(cfg["demonstrations"]["bc_weight"]),
-                    model.batch_size,
-                )
         reset = False
     else:
         model = WarmStartSAC(
@@ -523,10 +521,10 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
             mu.bias.zero_()
         reset = True
     start = time.time()
-    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-    model.demos_path = run_dir / "checkpoints" / "demonstrations.npz"  # type: ignore[attr-defined]
+    demos_path = run_dir / "checkpoints" / "demonstrations.npz"
     if reset and cfg["demonstrations"].get("controller"):
-        add_demonstrations(model, env, cfg)
+        add_demonstrations(model, env, cfg, demos_path)
+    install_bc_term(model, cfg, demos_path)
     cb = TrainingMonitor(cfg, run_dir, start, quiet)
     remaining = int(cfg["total_steps"]) - int(model.num_timesteps)
     if remaining > 0:

@@ -8,8 +8,7 @@ import textwrap
 import threading
 
 from doggo_policy import contract
-from doggo_sim.emulated_devices import Snapshot
-from doggo_sim.rig_shared_state import SharedRigState
+from doggo_sim.rig_shared_state import SharedRigState, Snapshot
 
 
 def _snap(k: int) -> Snapshot:
