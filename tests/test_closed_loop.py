@@ -300,6 +300,8 @@ def test_lockstep_timeouts_are_reported(graph):
         )
 
     graph.spin_until(reported, 30.0, "a WARN status with lockstep timeouts on /diagnostics")
+    # This node's /joint_states subscription may match after the sim started: see 5 periods.
+    graph.spin_until(lambda: len(js_stamps) >= 5, 10.0, "5 /joint_states periods")
     assert sim.stop() == 0
     # The sim kept going one period per timeout, applying the previous (here: nominal) command.
     st = np.array(js_stamps)

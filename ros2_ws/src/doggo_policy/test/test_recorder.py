@@ -67,7 +67,11 @@ def test_recorder_bag_reads_back(ros, tmp_path: Path, sig: int) -> None:
         if i < counts["tilt_robot"]:
             pubs["tilt_robot"].publish(Float64(data=0.5 * i))
         ros.spin_for(0.002)
-    rc, _, err = proc.stop(sig)  # at once: the node must drain what DDS delivered
+    # The recorder's readers may match our writers after our side matched them (discovery is
+    # not symmetric); a reliable writer re-sends then, so give that 0.5 s.  The stop itself
+    # still comes while the recorder's executor may hold undrained messages.
+    ros.spin_for(0.5)
+    rc, _, err = proc.stop(sig)
     assert rc == 0, err
 
     ts = get_typestore(Stores.ROS2_JAZZY)
