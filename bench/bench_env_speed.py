@@ -1,6 +1,10 @@
 """Control steps per second of DoggoBalance-v0 on one core, real-time factor, and bullet3's
 MinitaurBulletEnv in the same process where it imports.  Prints figures; asserts nothing.
 
+The same script also runs the env with the previous physics default (3 substeps of 3.33 ms)
+interleaved with the current one, and prints the ratio: this machine's speed varies by tens of
+per cent from hour to hour, the ratio much less.
+
     . scripts/env.sh && python bench/bench_env_speed.py [--steps 3000] [--repeats 5]
 """
 
@@ -8,16 +12,22 @@ from __future__ import annotations
 
 import argparse
 import os
+
+# One core means one core: OpenBLAS's spinning helper threads would share it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import statistics
 import time
 
 import numpy as np
 
 
-def doggo_rate(steps: int) -> float:
+def doggo_rate(steps: int, physics_substeps: int | None = None) -> float:
     from doggo_sim.env import DoggoBalanceEnv
+    from doggo_sim.world import SimConfig
 
-    env = DoggoBalanceEnv(episode_seconds=steps / 100.0 + 1)
+    cfg = SimConfig() if physics_substeps is None else SimConfig(physics_substeps=physics_substeps)
+    env = DoggoBalanceEnv(episode_seconds=steps / 100.0 + 1, sim_config=cfg)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = 0.2 * rng.uniform(-1, 1, (steps, 8))
@@ -57,12 +67,20 @@ def main() -> None:
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
-    rates = [doggo_rate(args.steps) for _ in range(args.repeats)]
+    rates, old = [], []
+    for _ in range(args.repeats):
+        rates.append(doggo_rate(args.steps))
+        old.append(doggo_rate(args.steps, physics_substeps=3))
     med = statistics.median(rates)
     print(
         f"DoggoBalance-v0: median {med:.0f} control steps/s on one core "
         f"(runs: {', '.join(f'{r:.0f}' for r in rates)}); real-time factor {med / 100.0:.1f}x "
         f"at 100 Hz; target >= 2000 steps/s"
+    )
+    ratio = statistics.median(a / b for a, b in zip(rates, old, strict=True))
+    print(
+        f"previous default (3 physics substeps), interleaved: median "
+        f"{statistics.median(old):.0f} steps/s; current / previous {ratio:.2f}x"
     )
     m = minitaur_rate(args.steps)
     if m is not None:

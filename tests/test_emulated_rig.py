@@ -10,9 +10,9 @@
 2. Processes from the install space: ``emulated_rig`` + ``balance`` (lockstep:=false, real
    time) + ``tilt_monitor`` for 20 s at delta = 100 deg/s, epsilon = 90 deg; η_PF from the
    tilt monitor is compared with the simulator's figure on the same condition (the issue's
-   3 percentage points are not met on this machine: see the bounds at the end).  ``sim_node`` is being written elsewhere, so the reference is the in-process
-   ``doggo_sim.evaluate.run_one`` with observation and action noise 0 (same world, same
-   policy, no ROS).  Policy: ``$DOGGO_TEST_POLICY`` if set, else the bundled policy file; the
+   3 percentage points are not met on this machine: see the bounds at the end).  The
+   reference is the in-process ``doggo_sim.evaluate.run_one`` with observation and action
+   noise 0 (same world, same policy, no ROS).  Policy: ``$DOGGO_TEST_POLICY`` if set, else the bundled policy file; the
    test is skipped when neither exists.
 
 Build first: ``cd /work/main && scripts/setup.sh``.
@@ -54,7 +54,10 @@ def _plant_vs_driver(tmp_path: Path, plant_cls) -> tuple[list[str], dict]:
     from doggo_sim.emulated_devices import SimRig, odrive_rig, rig_config_yaml
 
     path = tmp_path / "odrive_rig.yaml"
-    path.write_text(rig_config_yaml())
+    # One interpreter lock for physics, board threads and executor: a stall of the whole test
+    # process (seen once in a full suite run) also stalls the emulated firmware and tripped
+    # the 0.25 s watchdog, which is not what this test checks (the watchdog has its own tests).
+    path.write_text(rig_config_yaml(watchdog_timeout_s=2.0))
     config = load_config(path)
     for j in SIGNED_JOINTS:
         ax = config.axis_for(j)

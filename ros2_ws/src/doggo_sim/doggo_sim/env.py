@@ -26,6 +26,7 @@ import numpy as np
 
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M, MODES, DisturbanceProfile, ProfileConfig
 from doggo_policy import contract
+from doggo_policy.metrics import tilt_from_quaternion
 from doggo_policy.observation import build_observation
 from doggo_policy.orientation import from_rpy, multiply, normalize, to_rpy
 from doggo_sim.curriculum import (
@@ -128,6 +129,8 @@ class DoggoBalanceEnv(gym.Env):
         self._step = 0
         self._latency = 0
         self._mount = (0.0, 0.0, 0.0, 1.0)
+        self._pose = self.world.trunk_pose()  #: trunk pose after the last step
+        self._euler = to_rpy(self._pose[1])  #: its roll, pitch, yaw
         self._obs_queue: deque[np.ndarray] = deque(maxlen=8)
         self._prev_action = np.zeros(contract.ACTION_SIZE)
         self._sum_pf = 0.0
@@ -137,9 +140,8 @@ class DoggoBalanceEnv(gym.Env):
         self._fell = False
 
     # ----------------------------------------------------------------------------------------
-    def _measure(self) -> np.ndarray:
+    def _measure(self, quat: tuple[float, float, float, float]) -> np.ndarray:
         q, dq, tau = self.world.joint_states()
-        quat = self.world.trunk_pose()[1]
         if self._mount != (0.0, 0.0, 0.0, 1.0):
             quat = multiply(quat, self._mount)
         obs = observation_vector(q, dq * self.velocity_scale, tau * self.torque_scale, quat)
@@ -148,16 +150,16 @@ class DoggoBalanceEnv(gym.Env):
             obs[contract.OBS_QUATERNION] = normalize(obs[contract.OBS_QUATERNION])
         return obs.astype(np.float32)
 
-    def _observe(self) -> np.ndarray:
-        self._obs_queue.append(self._measure())
+    def _observe(self, quat: tuple[float, float, float, float]) -> np.ndarray:
+        self._obs_queue.append(self._measure(quat))
         idx = max(0, len(self._obs_queue) - 1 - self._latency)
         return self._obs_queue[idx].astype(np.float32)
 
-    def _info(self) -> dict[str, Any]:
+    def _info(self, tilt_robot: float, tilt_bench: float) -> dict[str, Any]:
         n = max(1, self._step)
         return {
-            "tilt_robot_rad": self.world.tilt_robot(),
-            "tilt_bench_rad": self.world.tilt_bench(),
+            "tilt_robot_rad": tilt_robot,
+            "tilt_bench_rad": tilt_bench,
             "time_s": self._step * self.sim_cfg.control_dt,
             "episode_eta_pf": (self._sum_pf - self._sum_robot) / self._sum_pf
             if self._sum_pf > 0
@@ -222,8 +224,10 @@ class DoggoBalanceEnv(gym.Env):
         self._sum_robot = 0.0
         self._prev_action = np.zeros(contract.ACTION_SIZE)
         self._obs_queue.clear()
-        obs = self._observe()
-        return obs, self._info()
+        self._pose = self.world.trunk_pose()
+        self._euler = to_rpy(self._pose[1])
+        obs = self._observe(self._pose[1])
+        return obs, self._info(tilt_from_quaternion(self._pose[1]), self.world.tilt_bench())
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply one action for one control period."""
@@ -232,29 +236,26 @@ class DoggoBalanceEnv(gym.Env):
             raise ValueError(f"action must have {contract.ACTION_SIZE} entries, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action contains non-finite values: {a.tolist()}")
-        a = np.clip(a, -1.0, 1.0)
+        # np.minimum / np.maximum: np.clip's Python wrapper costs several times more.
+        a = np.minimum(np.maximum(a, -1.0), 1.0)
         if self.action_noise > 0:
-            a = np.clip(a + self.action_noise * self._rng.standard_normal(a.shape), -1.0, 1.0)
-        pos0, quat0 = self.world.trunk_pose()
-        eul0 = to_rpy(quat0)
-        targets = np.clip(_NOMINAL + _SCALE * a, _LOWER, _UPPER)
+            a = a + self.action_noise * self._rng.standard_normal(a.shape)
+            a = np.minimum(np.maximum(a, -1.0), 1.0)
+        pos0 = self._pose[0]
+        eul0 = self._euler
+        targets = np.minimum(np.maximum(_NOMINAL + _SCALE * a, _LOWER), _UPPER)
         self.world.step(targets)
         self._step += 1
-        pos1, quat1 = self.world.trunk_pose()
-        eul1 = to_rpy(quat1)
+        self._pose = pos1, quat1 = self.world.trunk_pose()
+        self._euler = eul1 = to_rpy(quat1)
         d_eul = [
             (b - c + math.pi) % (2 * math.pi) - math.pi for b, c in zip(eul1, eul0, strict=True)
         ]
-        d_pos = np.subtract(pos1, pos0)
-        tilt = self.world.tilt_robot()
+        tilt = tilt_from_quaternion(quat1)
         tilt_bench = self.world.tilt_bench()
         self._sum_pf += tilt_bench
         self._sum_robot += tilt
-        reward = (
-            1.0
-            - math.sqrt(sum(v * v for v in d_eul))
-            - self.reward_k * float(np.linalg.norm(d_pos))
-        )
+        reward = 1.0 - math.sqrt(sum(v * v for v in d_eul)) - self.reward_k * math.dist(pos1, pos0)
         if self.tilt_weight:
             reward -= self.tilt_weight * tilt
         if self.action_rate_weight:
@@ -270,10 +271,8 @@ class DoggoBalanceEnv(gym.Env):
         self._terminated = terminated
         self._fell = fell
         truncated = self._step >= self.episode_steps
-        obs = self._observe()
-        info = self._info()
-        info["tilt_robot_rad"] = tilt
-        info["tilt_bench_rad"] = tilt_bench
+        obs = self._observe(quat1)
+        info = self._info(tilt, tilt_bench)
         info["fell"] = fell
         info["off_platform"] = off_platform
         return obs, float(reward), terminated, truncated, info

@@ -33,15 +33,20 @@ class SimConfig:
     """Rates, actuator and model settings of the simulated world."""
 
     control_rate_hz: float = contract.CONTROL_RATE_HZ
-    physics_substeps: int = 3  #: physics steps per control period (3 -> 3.33 ms at 100 Hz)
+    #: Physics steps per control period (2 -> 5 ms at 100 Hz).  Three steps gave the same tilts
+    #: (CG, EG and LEVEL within 0.02 deg at four conditions) at 1.5x the cost.
+    physics_substeps: int = 2
     kp_nm_per_rad: float = 12.0  #: link-side position gain
     kd_nm_s_per_rad: float = 0.25  #: link-side damping gain
     torque_limit_nm: float = contract.JOINT_TORQUE_LIMIT_NM
     motor_strength: float = 1.0  #: scales the torque limit and gains (domain randomisation)
     fade_in_s: float = 0.0  #: optional smooth start of sine / random disturbances [s]
+    #: PGS iterations per physics step.  Fewer than about 35 leave the standing robot's joints
+    #: chattering (joint velocity noise ~0.6 rad/s rms on a still platform at 20-30) and the
+    #: foot closures open by 1-4 mm; the solver's cost is about linear in this number.
     solver_iterations: int = 40
     #: Error reduction of joint constraints (the five-bar foot closures); contacts keep 0.2.
-    constraint_erp: float = 0.2
+    constraint_erp: float = 0.5
     robot: RobotParams = field(default_factory=RobotParams)
     bench: BenchParams = field(default_factory=BenchParams)
     bench_geometry: BenchGeometry = field(default_factory=BenchGeometry)
@@ -65,6 +70,19 @@ class SimConfig:
         return self.control_dt / self.physics_substeps
 
 
+_LOWER = np.array(contract.JOINT_LOWER_RAD)
+_UPPER = np.array(contract.JOINT_UPPER_RAD)
+_BENCH_FORCES = [5000.0, 2000.0, 2000.0]  #: z [N], pitch and roll [N·m] drive limits
+_BENCH_GAINS = [0.9, 0.9, 0.9]
+_BENCH_VEL_GAINS = [1.0, 1.0, 1.0]
+
+
+def _positions_velocities(states: list) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities out of getJointStates' tuples."""
+    arr = np.array([s[:2] for s in states], dtype=float)
+    return arr[:, 0], arr[:, 1]
+
+
 @cache
 def _urdf_file(kind: str, params: RobotParams | BenchParams) -> str:
     text = robot_urdf(params) if kind == "robot" else bench_urdf(params)  # type: ignore[arg-type]
@@ -86,6 +104,7 @@ class DoggoWorld:
         self.cfg = cfg or SimConfig()
         self._p = bullet_client.BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
         p = self._p
+        self._cid: int = p._client  #: raw client id for the hot path
         p.setGravity(0, 0, -9.81)
         p.setPhysicsEngineParameter(
             fixedTimeStep=self.cfg.physics_dt,
@@ -251,54 +270,61 @@ class DoggoWorld:
             raise ValueError(f"expected {contract.NUM_JOINTS} joint targets, got shape {tgt.shape}")
         if not np.all(np.isfinite(tgt)):
             raise ValueError(f"non-finite joint targets {tgt.tolist()}")
-        tgt = np.clip(tgt, contract.JOINT_LOWER_RAD, contract.JOINT_UPPER_RAD)
+        tgt = np.minimum(np.maximum(tgt, _LOWER), _UPPER)
         self.targets = tgt
-        p = self._p
+        # The hot loop runs on Python floats (8 joints: cheaper than numpy's per-call cost) and
+        # calls the pybullet module directly with the client id (the BulletClient wrapper
+        # builds a functools.partial on every attribute access).
+        cid = self._cid
         n = self.cfg.physics_substeps
         dt = self.cfg.physics_dt
-        self._bench_prev = self._bench_next
-        self._bench_next = self._bench_targets(self.t + self.cfg.control_dt)
-        bench_vel = (self._bench_next - self._bench_prev) / self.cfg.control_dt
+        self._bench_prev = prev = self._bench_next
+        self._bench_next = nxt = self._bench_targets(self.t + self.cfg.control_dt)
+        bench_vel = ((nxt - prev) / self.cfg.control_dt).tolist()
+        prev_l, delta_l = prev.tolist(), (nxt - prev).tolist()
         kp, kd, lim = self._kp, self._kd, self._tau_max
-        tau_sum = np.zeros(contract.NUM_JOINTS)
+        robot, motors, bench, bench_ids = self.robot, self.motor_ids, self.bench, self.bench_ids
+        tgt_l = tgt.tolist()
+        tau_sum = [0.0] * contract.NUM_JOINTS
         for k in range(n):
             frac = (k + 1) / n
-            bt = self._bench_prev + frac * (self._bench_next - self._bench_prev)
-            p.setJointMotorControlArray(
-                self.bench,
-                self.bench_ids,
+            pb.setJointMotorControlArray(
+                bench,
+                bench_ids,
                 pb.POSITION_CONTROL,
-                targetPositions=bt.tolist(),
-                targetVelocities=bench_vel.tolist(),
-                forces=[5000.0, 2000.0, 2000.0],
-                positionGains=[0.9, 0.9, 0.9],
-                velocityGains=[1.0, 1.0, 1.0],
+                targetPositions=[p0 + frac * d for p0, d in zip(prev_l, delta_l, strict=True)],
+                targetVelocities=bench_vel,
+                forces=_BENCH_FORCES,
+                positionGains=_BENCH_GAINS,
+                velocityGains=_BENCH_VEL_GAINS,
+                physicsClientId=cid,
             )
-            states = p.getJointStates(self.robot, self.motor_ids)
-            q = np.fromiter((s[0] for s in states), float, contract.NUM_JOINTS)
-            dq = np.fromiter((s[1] for s in states), float, contract.NUM_JOINTS)
-            tau = np.clip(kp * (tgt - q) - kd * dq, -lim, lim)
-            p.setJointMotorControlArray(
-                self.robot, self.motor_ids, pb.TORQUE_CONTROL, forces=tau.tolist()
+            states = pb.getJointStates(robot, motors, physicsClientId=cid)
+            tau = [
+                min(max(kp * (t - s[0]) - kd * s[1], -lim), lim)
+                for t, s in zip(tgt_l, states, strict=True)
+            ]
+            pb.setJointMotorControlArray(
+                robot, motors, pb.TORQUE_CONTROL, forces=tau, physicsClientId=cid
             )
-            p.stepSimulation()
-            tau_sum += tau
+            pb.stepSimulation(physicsClientId=cid)
+            tau_sum = [a + b for a, b in zip(tau_sum, tau, strict=True)]
             self.t += dt
         # Report the mean torque over the period (what a current reading filtered at the
         # control rate shows).
-        self.torques = tau_sum / n
+        self.torques = np.array(tau_sum) / n
 
     # ----------------------------------------------------------------------------------------
     def joint_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions [rad], velocities [rad/s] and torques [N·m] in contract order."""
-        states = self._p.getJointStates(self.robot, self.motor_ids)
-        q = np.fromiter((s[0] for s in states), float, contract.NUM_JOINTS)
-        dq = np.fromiter((s[1] for s in states), float, contract.NUM_JOINTS)
+        q, dq = _positions_velocities(
+            pb.getJointStates(self.robot, self.motor_ids, physicsClientId=self._cid)
+        )
         return q, dq, self.torques.copy()
 
     def trunk_pose(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
         """Trunk position [m] and orientation (x, y, z, w) in the world."""
-        pos, quat = self._p.getBasePositionAndOrientation(self.robot)
+        pos, quat = pb.getBasePositionAndOrientation(self.robot, physicsClientId=self._cid)
         return pos, quat
 
     def trunk_velocity(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -322,7 +348,11 @@ class DoggoWorld:
 
     def tilt_bench(self) -> float:
         """theta_z of the platform [rad]."""
-        return tilt_from_quaternion(self._p.getLinkState(self.bench, self.platform_link)[5])
+        return tilt_from_quaternion(self.platform_orientation())
+
+    def platform_orientation(self) -> tuple[float, float, float, float]:
+        """Platform orientation (x, y, z, w) in the world."""
+        return pb.getLinkState(self.bench, self.platform_link, physicsClientId=self._cid)[5]
 
     def constraint_error(self) -> float:
         """Largest distance between the two lower-link foot points of any leg [m]."""

@@ -39,9 +39,13 @@ def test_stands_on_still_platform_for_10_s_without_drift(world):
     for _ in range(50):
         world.step(NOMINAL)
     p0 = np.array(world.trunk_pose()[0])
+    dq_sq = 0.0
     for _ in range(1000):
         world.step(NOMINAL)
+        dq_sq += float(np.mean(world.joint_states()[1] ** 2))
     p1 = np.array(world.trunk_pose()[0])
+    # An unconverged solver shows up as joint chatter (~0.6 rad/s rms at 20-30 iterations).
+    assert math.sqrt(dq_sq / 1000) < 0.01, f"joints chatter: {math.sqrt(dq_sq / 1000):.3f} rad/s"
     assert np.linalg.norm(p1 - p0) < 2e-3, f"drift {p1 - p0}"
     assert math.degrees(world.tilt_robot()) < 0.3
     assert world.feet_in_contact() == 4
