@@ -20,7 +20,8 @@ goes through ``contract.clamp_joint_targets`` (finite, inside limits).
 
 Parameters: ``policy`` (file, default the bundled one), ``rate_hz``, ``stale_periods``,
 ``max_tilt_deg``, ``lockstep``, ``recover_periods``, ``wall_timeout_s`` (receive-age guard;
-0 = ``stale_periods`` periods, or 1 s under sim time), ``diagnostics_period_s``.
+0 = ``stale_periods`` periods, or 1 s under sim time), ``diagnostics_period_s``, ``executor``
+(``events``, the default: rclpy's C++ EventsExecutor; ``single``: SingleThreadedExecutor).
 """
 
 from __future__ import annotations
@@ -70,8 +71,15 @@ class BalanceNode(Node):
         self.declare_parameter("recover_periods", DEFAULT_RECOVER_PERIODS, dyn)
         self.declare_parameter("wall_timeout_s", 0.0, dyn)
         self.declare_parameter("diagnostics_period_s", 1.0, dyn)
+        self.declare_parameter("executor", "events", ParameterDescriptor(read_only=True))
 
         p = self.get_parameter
+        self.executor_kind = str(p("executor").value)
+        if self.executor_kind not in ros_util.EXECUTORS:
+            raise ValueError(
+                f"executor must be one of {', '.join(ros_util.EXECUTORS)}, "
+                f"got {self.executor_kind!r}"
+            )
         self.rate_hz = float(p("rate_hz").value)
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
             raise ValueError(f"rate_hz must be > 0, got {self.rate_hz}")
@@ -119,6 +127,7 @@ class BalanceNode(Node):
 
         qos = ros_util.CONTROL_QOS
         self.cmd_pub = self.create_publisher(JointState, contract.topic("joint_commands"), qos)
+        self._cmd_msg = JointState(name=list(contract.JOINT_NAMES))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
         self.create_subscription(Imu, contract.topic("imu"), self._on_imu, qos)
         self.create_subscription(JointState, contract.topic("joint_states"), self._on_joints, qos)
@@ -244,9 +253,9 @@ class BalanceNode(Node):
             self._publish_diagnostics()
 
     def _publish_command(self, stamp, positions: list[float]) -> None:
-        msg = JointState()
+        # One message reused (publish serialises synchronously; rosidl constructors are slow).
+        msg = self._cmd_msg
         msg.header.stamp = stamp
-        msg.name = list(contract.JOINT_NAMES)
         msg.position = positions
         self.cmd_pub.publish(msg)
         self.commands += 1
@@ -310,7 +319,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 2
     try:
-        ros_util.spin_until_signal(node)
+        ros_util.spin_until_signal(node, executor=node.executor_kind)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -9,6 +9,8 @@ import math
 from collections.abc import Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.context import Context
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -74,7 +76,35 @@ def stamp_to_sec(stamp) -> float:
     return float(stamp.sec) + float(stamp.nanosec) * 1e-9
 
 
-def spin_until_signal(node: Node, signals: Sequence[int] = (2, 15), poll_s: float = 0.05) -> int:
+#: Executors a node can be spun with (parameter ``executor``).
+EXECUTORS = ("events", "single")
+
+
+def make_executor(kind: str, context: Context) -> Executor:
+    """An executor for ``context``: ``"events"`` or ``"single"``; ValueError for other names.
+
+    ``events`` is rclpy's C++ EventsExecutor (``rclpy.experimental``): in the lockstep sim
+    loop it gave about 1.3x the control periods per second of ``single``
+    (``SingleThreadedExecutor``, whose Python wait-set rebuild dominates a 100 Hz node's
+    CPU time).  ``single`` stays available as the fallback.
+    """
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {kind!r}")
+
+
+def spin_until_signal(
+    node: Node,
+    signals: Sequence[int] = (2, 15),
+    poll_s: float = 0.05,
+    executor: str = "single",
+) -> int:
     """Spin ``node`` until one of ``signals`` (default SIGINT, SIGTERM) arrives; return it.
 
     Installs Python handlers for ``signals``: start rclpy with
@@ -83,22 +113,20 @@ def spin_until_signal(node: Node, signals: Sequence[int] = (2, 15), poll_s: floa
     """
     import signal
 
-    from rclpy.executors import SingleThreadedExecutor
-
     received: list[int] = []
 
     def _handler(signum: int, _frame: object) -> None:
         received.append(signum)
 
     previous = {s: signal.signal(s, _handler) for s in signals}
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
+    ex = make_executor(executor, node.context)
+    ex.add_node(node)
     try:
         while not received and node.context.ok():
-            executor.spin_once(timeout_sec=poll_s)
+            ex.spin_once(timeout_sec=poll_s)
     finally:
-        executor.remove_node(node)
-        executor.shutdown()
+        ex.remove_node(node)
+        ex.shutdown()
         for s, h in previous.items():
             signal.signal(s, h)
     return received[0] if received else 0

@@ -160,11 +160,19 @@ class FakePhysics:
             assert np.all(pos >= LOWER) and np.all(pos <= UPPER), pos
 
 
-def test_lockstep_commands_match_policy(ros, random_policy) -> None:
+@pytest.mark.parametrize("executor", ros_util.EXECUTORS)
+def test_lockstep_commands_match_policy(ros, random_policy, executor: str) -> None:
     """Each /joint_states gets one command with its stamp = clamp(policy(obs by name))."""
     path, actor = random_policy
     policy = policy_file.load_policy(path)
-    ros.start(MODULE, policy=path, lockstep=True, recover_periods=3, diagnostics_period_s=0.2)
+    ros.start(
+        MODULE,
+        policy=path,
+        lockstep=True,
+        recover_periods=3,
+        diagnostics_period_s=0.2,
+        executor=executor,
+    )
     phys = FakePhysics(ros)
     phys.wait_connected()
     for _ in range(2):  # the node starts in safe hold and needs 3 healthy periods
@@ -252,11 +260,12 @@ def test_bad_inputs_enter_and_leave_safe_hold(ros, tmp_path: Path) -> None:
     assert rc == 0, err
 
 
-def test_timer_mode_holds_when_inputs_stop(ros, random_policy) -> None:
+@pytest.mark.parametrize("executor", ros_util.EXECUTORS)
+def test_timer_mode_holds_when_inputs_stop(ros, random_policy, executor: str) -> None:
     """Timer mode publishes at the control rate; inputs that stop -> hold; back -> policy."""
     path, _ = random_policy
     policy = policy_file.load_policy(path)
-    ros.start(MODULE, policy=path, recover_periods=5, diagnostics_period_s=0.2)
+    ros.start(MODULE, policy=path, recover_periods=5, diagnostics_period_s=0.2, executor=executor)
     phys = FakePhysics(ros)
     phys.wait_connected()
     expected = phys.expected(policy)
@@ -287,8 +296,22 @@ def test_bad_policy_file_exits_with_one_line(ros_domain: int, tmp_path: Path, ki
     path = tmp_path / "bad.pt"
     if kind == "corrupt":
         path.write_bytes(b"PK\x03\x04 definitely not a torch archive" * 50)
+    line = _start_fails_with_one_line(f"policy:={path}")
+    assert line.startswith("balance: cannot start:")
+    assert str(path) in line
+    assert ("does not exist" if kind == "missing" else "not a readable TorchScript") in line
+
+
+def test_unknown_executor_exits_with_one_line(ros_domain: int) -> None:
+    """executor:=bogus -> exit code 2 and one line naming the choices."""
+    line = _start_fails_with_one_line("executor:=bogus")
+    assert "executor must be one of events, single" in line and "'bogus'" in line
+
+
+def _start_fails_with_one_line(param: str) -> str:
+    """Start the node with ``-p param``; assert exit code 2 and one stderr line; return it."""
     proc = subprocess.run(
-        [sys.executable, "-m", MODULE, "--ros-args", "-p", f"policy:={path}"],
+        [sys.executable, "-m", MODULE, "--ros-args", "-p", param],
         capture_output=True,
         text=True,
         timeout=30,
@@ -298,6 +321,4 @@ def test_bad_policy_file_exits_with_one_line(ros_domain: int, tmp_path: Path, ki
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr
-    assert lines[0].startswith("balance: cannot start:")
-    assert str(path) in lines[0]
-    assert ("does not exist" if kind == "missing" else "not a readable TorchScript") in lines[0]
+    return lines[0]

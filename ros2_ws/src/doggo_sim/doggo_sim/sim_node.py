@@ -60,6 +60,7 @@ forces); the next env reset also uses the new settings.
 ``duration_s`` > 0 stops the node after that much sim time (control periods stepped) and
 exits 0; SIGINT / SIGTERM stop it at any time (exit 0).  ``summary_json`` writes the run's
 counters and the in-sim tilt means (ground-truth tilts, as ``evaluate`` computes them).
+``executor`` (read-only): ``events`` (default, rclpy's C++ EventsExecutor) or ``single``.
 """
 
 from __future__ import annotations
@@ -80,7 +81,6 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -90,6 +90,7 @@ from std_srvs.srv import Trigger
 
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M, DisturbanceProfile, validate
 from doggo_policy import contract, ros_util
+from doggo_policy.ros_util import make_executor
 from doggo_sim.env import DoggoBalanceEnv
 from doggo_sim.evaluate import RunSpec
 
@@ -197,6 +198,7 @@ class SimNode(Node):
         )
         self.declare_parameter("diagnostics_period_s", 1.0, dyn)
         self.declare_parameter("summary_json", "", ro)
+        self.declare_parameter("executor", "events", ro)
 
         p = self.get_parameter
         self.seed = int(p("seed").value)
@@ -258,6 +260,7 @@ class SimNode(Node):
         self._prev_trunk_vel = np.zeros(3)
         self._prev_platform_vel = np.zeros(3)
         self._prev_strokes = np.zeros(3)
+        self._make_messages()
         self.stop_requested = False
         # Counters.
         self.lockstep_timeouts = 0
@@ -304,7 +307,7 @@ class SimNode(Node):
         )
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.executor_ = SingleThreadedExecutor(context=self.context)
+        self.executor_ = make_executor(str(p("executor").value), self.context)
         self.executor_.add_node(self)
         self._reset_env(seed=self.seed, reason="start")
         cfg = self.env.profile_cfg
@@ -488,51 +491,49 @@ class SimNode(Node):
     # ---------------------------------------------------------------------------------------
     # Publishing
     # ---------------------------------------------------------------------------------------
+    def _make_messages(self) -> None:
+        """The five per-period messages, built once (rosidl constructors are slow): each
+        period only their stamps and values change.  ``publish`` serialises synchronously,
+        so reusing them after it returns is safe."""
+        exact = _exact_covariance()
+        self._clock_msg = Clock()
+        self._imu_msg = Imu()
+        self._imu_msg.header.frame_id = contract.IMU_FRAME_ID
+        self._bench_imu_msg = Imu()
+        self._bench_imu_msg.header.frame_id = contract.BENCH_IMU_FRAME_ID
+        self._bench_imu_msg.orientation_covariance = exact
+        for m in (self._imu_msg, self._bench_imu_msg):
+            m.angular_velocity_covariance = exact
+            m.linear_acceleration_covariance = exact
+        self._js_msg = JointState()
+        self._js_msg.name = list(contract.JOINT_NAMES)
+        self._bench_js_msg = JointState()
+        self._bench_js_msg.name = list(contract.BENCH_ACTUATOR_NAMES)
+
     def _publish_observation(self) -> None:
-        """Publish /clock and the four sensor topics of the current state, one stamp."""
+        """Publish /clock and the four sensor topics of the current state, one stamp.
+
+        Order: /clock, /imu/data, /joint_states (what the controller answers), then the bench.
+        """
         assert self.obs is not None
-        stamp = _stamp(self.sim_ns)
+        sec, nanosec = divmod(self.sim_ns, 1_000_000_000)
         world = self.env.world
-        bullet = world.bullet
         obs = self.obs.astype(np.float64)
 
-        self.clock_pub.publish(Clock(clock=stamp))
-
-        # Bench.
-        _, p_quat, p_lin, p_ang = world.platform_state()
-        p_lin = np.asarray(p_lin, dtype=float)
-        rot = _rotation(bullet, p_quat)
-        bench = Imu()
-        bench.header.stamp = stamp
-        bench.header.frame_id = contract.BENCH_IMU_FRAME_ID
-        q = bench.orientation
-        q.x, q.y, q.z, q.w = (float(v) for v in p_quat)
-        self._fill_vectors(bench, rot, np.asarray(p_ang, float), p_lin, self._prev_platform_vel)
-        bench.orientation_covariance = _exact_covariance()
-        self._prev_platform_vel = p_lin
-        self.bench_imu_pub.publish(bench)
-
-        strokes = np.asarray(world.bench_strokes(), dtype=float)
-        bjs = JointState()
-        bjs.header.stamp = stamp
-        bjs.name = list(contract.BENCH_ACTUATOR_NAMES)
-        bjs.position = strokes.tolist()
-        bjs.velocity = ((strokes - self._prev_strokes) / self.dt).tolist()
-        self._prev_strokes = strokes
-        self.bench_js_pub.publish(bjs)
+        clock = self._clock_msg.clock
+        clock.sec, clock.nanosec = sec, nanosec
+        self.clock_pub.publish(self._clock_msg)
 
         # Trunk IMU: the observation's quaternion, true rates and specific force.
         _, t_quat = world.trunk_pose()
         t_lin, t_ang = world.trunk_velocity()
         t_lin = np.asarray(t_lin, dtype=float)
-        rot = _rotation(bullet, t_quat)
-        imu = Imu()
-        imu.header.stamp = stamp
-        imu.header.frame_id = contract.IMU_FRAME_ID
-        qx, qy, qz, qw = obs[contract.OBS_QUATERNION]
-        imu.orientation.x, imu.orientation.y = float(qx), float(qy)
-        imu.orientation.z, imu.orientation.w = float(qz), float(qw)
-        self._fill_vectors(imu, rot, np.asarray(t_ang, float), t_lin, self._prev_trunk_vel)
+        imu = self._imu_msg
+        imu.header.stamp.sec, imu.header.stamp.nanosec = sec, nanosec
+        qx, qy, qz, qw = (float(v) for v in obs[contract.OBS_QUATERNION])
+        o = imu.orientation
+        o.x, o.y, o.z, o.w = qx, qy, qz, qw
+        self._fill_vectors(imu, _rotation(world.bullet, t_quat), t_ang, t_lin, self._prev_trunk_vel)
         roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
         pitch = math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx))))
         sigma = self.env.obs_noise
@@ -550,9 +551,8 @@ class SimNode(Node):
         self._prev_trunk_vel = t_lin
         self.imu_pub.publish(imu)
 
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = list(contract.JOINT_NAMES)
+        js = self._js_msg
+        js.header.stamp.sec, js.header.stamp.nanosec = sec, nanosec
         js.position = obs[contract.OBS_POSITION].tolist()
         js.velocity = obs[contract.OBS_VELOCITY].tolist()
         js.effort = obs[contract.OBS_EFFORT].tolist()
@@ -565,27 +565,48 @@ class SimNode(Node):
         while len(self.published_at) > 200:
             self.published_at.popitem(last=False)
         self.js_pub.publish(js)
+        # The bench after the controller's inputs: its messages go out while the controller
+        # computes (lockstep waits only for the answer to /joint_states).
+        self._publish_bench(sec, nanosec)
+
+    def _publish_bench(self, sec: int, nanosec: int) -> None:
+        """/bench/imu and /bench/joint_states of the current state."""
+        world = self.env.world
+        _, p_quat, p_lin, p_ang = world.platform_state()
+        p_lin = np.asarray(p_lin, dtype=float)
+        bench = self._bench_imu_msg
+        bench.header.stamp.sec, bench.header.stamp.nanosec = sec, nanosec
+        q = bench.orientation
+        q.x, q.y, q.z, q.w = (float(v) for v in p_quat)
+        self._fill_vectors(
+            bench, _rotation(world.bullet, p_quat), p_ang, p_lin, self._prev_platform_vel
+        )
+        self._prev_platform_vel = p_lin
+        self.bench_imu_pub.publish(bench)
+
+        strokes = np.asarray(world.bench_strokes(), dtype=float)
+        bjs = self._bench_js_msg
+        bjs.header.stamp.sec, bjs.header.stamp.nanosec = sec, nanosec
+        bjs.position = strokes.tolist()
+        bjs.velocity = ((strokes - self._prev_strokes) / self.dt).tolist()
+        self._prev_strokes = strokes
+        self.bench_js_pub.publish(bjs)
 
     def _fill_vectors(
         self,
         msg: Imu,
         rot: np.ndarray,
-        ang_world: np.ndarray,
+        ang_world: tuple[float, float, float],
         lin_world: np.ndarray,
         prev_lin_world: np.ndarray,
     ) -> None:
         """Body-frame angular velocity and specific force (finite difference + gravity)."""
-        w = rot.T @ ang_world
+        w = rot.T @ np.asarray(ang_world, dtype=float)
         acc = (lin_world - prev_lin_world) / self.dt
         f = rot.T @ (acc + np.array([0.0, 0.0, GRAVITY_M_S2]))
-        msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (
-            float(v) for v in w
-        )
-        msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (
-            float(v) for v in f
-        )
-        msg.angular_velocity_covariance = _exact_covariance()
-        msg.linear_acceleration_covariance = _exact_covariance()
+        av, la = msg.angular_velocity, msg.linear_acceleration
+        av.x, av.y, av.z = (float(v) for v in w)
+        la.x, la.y, la.z = (float(v) for v in f)
 
     def _event(self, text: str) -> None:
         self.events.append(f"{self.sim_ns * 1e-9:.2f}s {text}")
