@@ -71,15 +71,9 @@ class BalanceNode(Node):
         self.declare_parameter("recover_periods", DEFAULT_RECOVER_PERIODS, dyn)
         self.declare_parameter("wall_timeout_s", 0.0, dyn)
         self.declare_parameter("diagnostics_period_s", 1.0, dyn)
-        self.declare_parameter("executor", "events", ParameterDescriptor(read_only=True))
+        self.executor_kind = ros_util.declare_executor_parameter(self)
 
         p = self.get_parameter
-        self.executor_kind = str(p("executor").value)
-        if self.executor_kind not in ros_util.EXECUTORS:
-            raise ValueError(
-                f"executor must be one of {', '.join(ros_util.EXECUTORS)}, "
-                f"got {self.executor_kind!r}"
-            )
         self.rate_hz = float(p("rate_hz").value)
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
             raise ValueError(f"rate_hz must be > 0, got {self.rate_hz}")

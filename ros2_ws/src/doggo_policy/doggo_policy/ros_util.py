@@ -99,6 +99,19 @@ def make_executor(kind: str, context: Context) -> Executor:
     raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {kind!r}")
 
 
+def declare_executor_parameter(node: Node) -> str:
+    """Declare the read-only ``executor`` parameter (default ``events``); return its value.
+
+    ValueError names the choices when the value is not one of :data:`EXECUTORS`.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    value = node.declare_parameter("executor", "events", ParameterDescriptor(read_only=True)).value
+    if value not in EXECUTORS:
+        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {value!r}")
+    return str(value)
+
+
 def spin_until_signal(
     node: Node,
     signals: Sequence[int] = (2, 15),

@@ -9,7 +9,8 @@ resolved once a bench sample at or after its stamp has arrived (or at shutdown),
 the nearest bench sample is more than ``max_pair_gap_s`` away.  Pairs whose robot stamp is
 within ``warmup_s`` of the first robot stamp are skipped.  On SIGINT / SIGTERM the node prints
 one summary line (mean tilts in degrees, η_PF in percent) and, if ``summary_json`` is set,
-writes the same numbers to that JSON file.
+writes the same numbers to that JSON file.  ``executor``: ``events`` (default) or ``single``,
+as for ``balance``.
 """
 
 from __future__ import annotations
@@ -136,6 +137,7 @@ class TiltMonitor(Node):
         self.declare_parameter("warmup_s", 0.0, dyn)
         self.declare_parameter("max_pair_gap_s", 0.05, dyn)
         self.declare_parameter("summary_json", "")
+        self.executor_kind = ros_util.declare_executor_parameter(self)
         self.pairing = TiltPairing(
             warmup_s=float(self.get_parameter("warmup_s").value),
             max_pair_gap_s=float(self.get_parameter("max_pair_gap_s").value),
@@ -190,9 +192,14 @@ class TiltMonitor(Node):
 def main(args: list[str] | None = None) -> int:
     """Entry point: spin until SIGINT/SIGTERM, then print the summary."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = TiltMonitor()
     try:
-        ros_util.spin_until_signal(node)
+        node = TiltMonitor()
+    except ValueError as exc:
+        print(f"{NODE_NAME}: cannot start: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        ros_util.spin_until_signal(node, executor=node.executor_kind)
         node.finish()
     finally:
         node.destroy_node()

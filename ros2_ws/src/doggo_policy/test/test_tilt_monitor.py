@@ -8,12 +8,13 @@ import re
 import signal
 from pathlib import Path
 
+import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from doggo_policy import contract
+from doggo_policy import contract, ros_util
 from doggo_policy.tilt_monitor import TiltPairing
 
 T0_NS = 100_000_000_000
@@ -68,9 +69,15 @@ def test_pairing_unit() -> None:
     assert eta is not None and abs(eta - (0.7 - 0.1) / 0.7) < 1e-12
 
 
-def test_tilt_monitor_numbers(ros, tmp_path: Path) -> None:
+@pytest.mark.parametrize("executor", ros_util.EXECUTORS)
+def test_tilt_monitor_numbers(ros, tmp_path: Path, executor: str) -> None:
     out_json = tmp_path / "summary.json"
-    proc = ros.start("doggo_policy.tilt_monitor", warmup_s=WARMUP_S, summary_json=str(out_json))
+    proc = ros.start(
+        "doggo_policy.tilt_monitor",
+        warmup_s=WARMUP_S,
+        summary_json=str(out_json),
+        executor=executor,
+    )
     node = ros.node
     # Depth covers the whole burst (a reliable writer re-sends to a reader that matched late).
     qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)

@@ -28,7 +28,12 @@ The world's state crosses the process boundary through
 thread publishes one snapshot, so every device reports the same physical instant, and reads
 the joint targets the ODrive plants wrote.  One process for everything (the first version)
 shared one interpreter lock between physics, four board threads, the IMU timer and the pty
-threads; on a 2-core machine the topics then fell to a third of their rates.
+threads; on a 2-core machine the topics then fell to a third of their rates.  The device
+processes spin their nodes with rclpy's EventsExecutor by default (``--device-executor``):
+with the whole graph on two cores it left the IMU at its full 200 Hz (208 pairs/s against
+194/s with the SingleThreadedExecutor) and cut the device processes' CPU by about a quarter.
+The robot's own ``imu_node`` / ``odrive_node`` / ``bench_node`` mains spin with
+``rclpy.spin``; only the emulation harness around the unchanged nodes differs.
 
 Sequence: the robot settles on the level platform (0.5 s, before real time starts); the
 device processes start; once the IMU node has finished its gyro-bias estimate (it needs the
@@ -65,6 +70,7 @@ from pathlib import Path
 import rclpy
 
 from bench_driver.due_emulator import DueEmulator
+from doggo_policy.ros_util import EXECUTORS
 from doggo_sim.emulated_devices import SimRig, rig_config_yaml
 from doggo_sim.emulated_rig_device import DEVICES
 from doggo_sim.rig_shared_state import SharedRigState
@@ -88,6 +94,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         default=1.0,
         help="ODrive watchdog of the emulated boards (the robot's file has 0.25 s)",
     )
+    ap.add_argument(
+        "--device-executor",
+        choices=EXECUTORS,
+        default="events",
+        help="executor of the device processes' spin loops (see the module docstring)",
+    )
     return ap.parse_args(argv)
 
 
@@ -106,6 +118,7 @@ class EmulatedRigProcess:
         self.due = DueEmulator(self.sim.bench_measure, seed=args.seed).start()
         self.stop_event = threading.Event()
         common = ["--shm", self.shared.name, "--seed", str(args.seed)]
+        common += ["--executor", args.device_executor]
         extra = {
             "imu": [],
             "odrive": ["--config", self.config_path],

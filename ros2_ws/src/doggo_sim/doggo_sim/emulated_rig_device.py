@@ -28,10 +28,10 @@ import sys
 import time
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
+from doggo_policy.ros_util import EXECUTORS, make_executor
 from doggo_sim.rig_shared_state import SharedRigState
 
 #: MPU9250 imperfections of the emulated chip (a constant gyro bias the node must remove).
@@ -50,6 +50,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--epsilon-deg", type=float, default=90.0)
     ap.add_argument("--fade-s", type=float, default=1.0)
     ap.add_argument("--hinge-radius-m", type=float, default=0.0)
+    ap.add_argument("--executor", choices=EXECUTORS, default="single")
     return ap.parse_args(argv)
 
 
@@ -133,7 +134,7 @@ def run(argv: list[str]) -> int:
     node = None
     try:
         node, status = _make_node(args, shared, context)
-        executor = SingleThreadedExecutor(context=context)
+        executor = make_executor(args.executor, context)
         executor.add_node(node)
         next_status = 0.0
         while not terminated and not shared.flag("stop") and os.getppid() == parent:

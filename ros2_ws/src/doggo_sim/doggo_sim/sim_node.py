@@ -198,7 +198,6 @@ class SimNode(Node):
         )
         self.declare_parameter("diagnostics_period_s", 1.0, dyn)
         self.declare_parameter("summary_json", "", ro)
-        self.declare_parameter("executor", "events", ro)
 
         p = self.get_parameter
         self.seed = int(p("seed").value)
@@ -307,7 +306,7 @@ class SimNode(Node):
         )
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.executor_ = make_executor(str(p("executor").value), self.context)
+        self.executor_ = make_executor(ros_util.declare_executor_parameter(self), self.context)
         self.executor_.add_node(self)
         self._reset_env(seed=self.seed, reason="start")
         cfg = self.env.profile_cfg
