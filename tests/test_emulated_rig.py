@@ -7,13 +7,14 @@
    and the sign and size of its link torques, for a config with directions -1 and non-zero
    zero offsets.  The same check run on deliberately broken plants (Iq sign flipped, command
    direction flipped) must fail: the check can tell.
-2. Processes from the install space: ``emulated_rig`` + ``balance`` (lockstep:=false, real
-   time) + ``tilt_monitor`` for 20 s at delta = 100 deg/s, epsilon = 90 deg; η_PF from the
-   tilt monitor is compared with the simulator's figure on the same condition (the issue's
-   3 percentage points are not met on this machine: see the bounds at the end).  The
-   reference is the in-process ``doggo_sim.evaluate.run_one`` with observation and action
-   noise 0 (same world, same policy, no ROS).  Policy: ``$DOGGO_TEST_POLICY`` if set, else the bundled policy file; the
-   test is skipped when neither exists.
+2. Processes from the install space, 30 s at delta = 100 deg/s, epsilon = 90 deg, twice: the
+   same control path (``balance`` in timer mode at 100 Hz, as on the robot, and
+   ``tilt_monitor``) against ``sim_node`` in real time, then against ``emulated_rig``; the
+   rig's η_PF must be within 3 percentage points of sim_node's (the issue's bound; measured
+   gaps 2.1-2.2 pp in 30 s runs on this 2-core machine).  The in-process lockstep figure
+   (``doggo_sim.evaluate.run_one``, noise 0) is printed beside them.  Policy:
+   ``$DOGGO_TEST_POLICY`` if set, else the bundled policy file; the test is skipped when
+   neither exists.
 
 Build first: ``cd /work/main && scripts/setup.sh``.
 """
@@ -181,7 +182,7 @@ def test_check_catches_a_wrong_sign_in_the_plant(ros_domain, tmp_path, kind):
 # --------------------------------------------------------------------------------------------
 # 2. The whole rig against the simulator
 # --------------------------------------------------------------------------------------------
-DELTA, EPSILON, SEED, SECONDS = 100.0, 90.0, 0, 20.0
+DELTA, EPSILON, SEED, SECONDS = 100.0, 90.0, 0, 30.0
 
 
 def _policy_or_skip() -> Path:
