@@ -38,8 +38,6 @@ from doggo_sim.world import DoggoWorld, SimConfig
 
 _NOMINAL = np.array(contract.NOMINAL_POSITIONS)
 _SCALE = np.array(contract.ACTION_SCALE_RAD)
-_LOWER = np.array(contract.JOINT_LOWER_RAD)
-_UPPER = np.array(contract.JOINT_UPPER_RAD)
 
 
 #: The env observes through the balance node's own observation builder.
@@ -243,8 +241,7 @@ class DoggoBalanceEnv(gym.Env):
             a = np.minimum(np.maximum(a, -1.0), 1.0)
         pos0 = self._pose[0]
         eul0 = self._euler
-        targets = np.minimum(np.maximum(_NOMINAL + _SCALE * a, _LOWER), _UPPER)
-        self.world.step(targets)
+        self.world.step(_NOMINAL + _SCALE * a)  # the world clamps to the joint limits
         self._step += 1
         self._pose = pos1, quat1 = self.world.trunk_pose()
         self._euler = eul1 = to_rpy(quat1)

@@ -90,7 +90,6 @@ from std_srvs.srv import Trigger
 
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M, DisturbanceProfile, validate
 from doggo_policy import contract, ros_util
-from doggo_policy.ros_util import make_executor
 from doggo_sim.env import DoggoBalanceEnv
 from doggo_sim.evaluate import RunSpec
 
@@ -306,7 +305,9 @@ class SimNode(Node):
         )
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.executor_ = make_executor(ros_util.declare_executor_parameter(self), self.context)
+        self.executor_ = ros_util.make_executor(
+            ros_util.declare_executor_parameter(self), self.context
+        )
         self.executor_.add_node(self)
         self._reset_env(seed=self.seed, reason="start")
         cfg = self.env.profile_cfg

@@ -34,7 +34,7 @@ class SimConfig:
 
     control_rate_hz: float = contract.CONTROL_RATE_HZ
     #: Physics steps per control period (2 -> 5 ms at 100 Hz).  Three steps gave the same tilts
-    #: (CG, EG and LEVEL within 0.02 deg at four conditions) at 1.5x the cost.
+    #: (CG, EG and LEVEL within 0.02 deg at four conditions) at 1.4x the cost.
     physics_substeps: int = 2
     kp_nm_per_rad: float = 12.0  #: link-side position gain
     kd_nm_s_per_rad: float = 0.25  #: link-side damping gain
