@@ -232,6 +232,17 @@ def env_scale() -> np.ndarray:
     return np.array(contract.ACTION_SCALE_RAD)
 
 
+def best_eta_in_csv(path: Path) -> float:
+    """Best eta_PF among the fall-free rows of an ``eval.csv`` (-inf when there is none)."""
+    with path.open(newline="") as f:
+        etas = [
+            float(r["eta_pf"])
+            for r in csv.DictReader(f)
+            if int(r["falls"]) == 0 and math.isfinite(float(r["eta_pf"]))
+        ]
+    return max(etas, default=-float("inf"))
+
+
 class TrainingMonitor(BaseCallback):
     """Progress bar, periodic deterministic eta_PF evaluation to CSV, checkpoints."""
 
@@ -256,7 +267,10 @@ class TrainingMonitor(BaseCallback):
             dynamic_ncols=True,
             file=sys.stderr,
         )
-        if not self.csv_path.exists():
+        if self.csv_path.exists():
+            # Resumed run: the best file so far stays unless a later evaluation beats it.
+            self.best_eta = best_eta_in_csv(self.csv_path)
+        else:
             with self.csv_path.open("w", newline="") as f:
                 csv.writer(f).writerow(
                     [
@@ -481,44 +495,52 @@ def save_checkpoint(model: SAC, run_dir: Path) -> None:
     (ck / "latest.json").write_text(json.dumps({"steps": int(model.num_timesteps)}))
 
 
+def new_model(cfg: dict[str, Any], env: gym.Env, tensorboard_log: str | None = None) -> SAC:
+    """A fresh :class:`WarmStartSAC` for ``env`` from the resolved config's ``sac`` section.
+
+    The Gaussian head starts calm: std = exp(initial_log_std) around the stand pose instead of
+    SB3's std ~ 1 (tanh-saturated jumps that only teach the robot to fall).
+    """
+    sac = dict(cfg["sac"])
+    net_arch = list(sac.pop("net_arch"))
+    initial_log_std = float(sac.pop("initial_log_std"))
+    WarmStartSAC.actor_lr_scale = float(sac.pop("actor_lr_scale"))
+    model = WarmStartSAC(
+        "MlpPolicy",
+        env,
+        seed=int(cfg["seed"]),
+        policy_kwargs={"net_arch": net_arch, "activation_fn": torch.nn.ReLU},
+        tensorboard_log=tensorboard_log,
+        verbose=0,
+        device="cpu",
+        **sac,
+    )
+    with torch.no_grad():
+        if isinstance(model.actor.log_std, torch.nn.Linear):
+            model.actor.log_std.bias.fill_(initial_log_std)
+            model.actor.log_std.weight.mul_(0.1)
+        else:  # gSDE: log_std is a parameter matrix
+            model.actor.log_std.fill_(initial_log_std)
+        mu, _ = _mean_layer(model)
+        mu.weight.mul_(0.1)
+        mu.bias.zero_()
+    return model
+
+
 def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool = False) -> Path:
     """Run SAC training to ``cfg['total_steps']``; returns the exported policy path."""
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg["torch_threads"]))
     (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
     env = Monitor(NormalizedObservation(make_env(cfg)))
-    sac = dict(cfg["sac"])
-    net_arch = list(sac.pop("net_arch"))
-    initial_log_std = float(sac.pop("initial_log_std"))
-    WarmStartSAC.actor_lr_scale = float(sac.pop("actor_lr_scale"))
     ck = run_dir / "checkpoints" / "latest_model.zip"
     if resume and ck.exists():
+        WarmStartSAC.actor_lr_scale = float(cfg["sac"]["actor_lr_scale"])
         model = WarmStartSAC.load(ck, env=env, tensorboard_log=str(run_dir / "tb"))
         model.load_replay_buffer(run_dir / "checkpoints" / "latest_buffer.pkl")
         reset = False
     else:
-        model = WarmStartSAC(
-            "MlpPolicy",
-            env,
-            seed=int(cfg["seed"]),
-            policy_kwargs={"net_arch": net_arch, "activation_fn": torch.nn.ReLU},
-            tensorboard_log=str(run_dir / "tb"),
-            verbose=0,
-            device="cpu",
-            **sac,
-        )
-        # Calm first exploration: start the Gaussian head at std = exp(initial_log_std)
-        # around the stand pose instead of SB3's std ~ 1 (tanh-saturated jumps that only
-        # teach the robot to fall).
-        with torch.no_grad():
-            if isinstance(model.actor.log_std, torch.nn.Linear):
-                model.actor.log_std.bias.fill_(initial_log_std)
-                model.actor.log_std.weight.mul_(0.1)
-            else:  # gSDE: log_std is a parameter matrix
-                model.actor.log_std.fill_(initial_log_std)
-            mu, _ = _mean_layer(model)
-            mu.weight.mul_(0.1)
-            mu.bias.zero_()
+        model = new_model(cfg, env, tensorboard_log=str(run_dir / "tb"))
         reset = True
     start = time.time()
     demos_path = run_dir / "checkpoints" / "demonstrations.npz"

@@ -76,11 +76,19 @@ def test_train_export_resume(tmp_path):
     with torch.inference_mode():
         assert torch.allclose(exported_now(torch.as_tensor(obs)), torch.as_tensor(got), atol=1e-6)
 
-    # Resume continues from the checkpoint to a larger budget.
+    # Resume continues from the checkpoint to a larger budget, and keeps the best file so far:
+    # a fall-free evaluation better than any the tiny run can reach is on record before it.
+    best_before = (run / "best_policy.pt").read_bytes()
+    with (run / "eval.csv").open("a") as f:
+        f.write("300,1.0,99.000,5.0,0.05,0,nan\n")
     assert main(["--run-dir", str(run), "--resume", "--total-steps", "400", "--quiet"]) == 0
     import json
 
-    assert json.loads((run / "summary.json").read_text())["steps"] >= 400
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["steps"] >= 400
+    assert summary["best_eta_pf"] == pytest.approx(99.0)
+    assert (run / "best_policy.pt").read_bytes() == best_before
+    assert len((run / "eval.csv").read_text().strip().splitlines()) > len(rows) + 1
 
 
 def test_foreign_file_refused(tmp_path):
