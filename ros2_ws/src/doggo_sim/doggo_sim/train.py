@@ -3,7 +3,8 @@
 ``python -m doggo_sim.train --config CONFIG.yaml [--total-steps N] [--run-dir DIR] ...``
 (``ros2 run doggo_sim train`` on a ROS machine).  A run directory holds the resolved config
 (``config.yaml``), TensorBoard logs (``tb/``), a CSV of periodic deterministic evaluations
-(``eval.csv``: steps, wall time, eta_PF at the training condition), checkpoints
+(``eval.csv``: steps, wall time, eta_PF at the training condition and, with
+``eval.selection_conditions``, the worst eta_PF over those conditions too), checkpoints
 (``checkpoints/``: model + replay buffer, so ``--resume`` continues an interrupted run) and the
 exported ``policy.pt``.
 """
@@ -70,7 +71,16 @@ DEFAULTS: dict[str, Any] = {
         "initial_log_std": -2.0,
         "actor_lr_scale": 1.0,
     },
-    "eval": {"every_steps": 10_000, "episodes": 2, "seconds": 10.0},
+    "eval": {
+        "every_steps": 10_000,
+        "episodes": 2,
+        "seconds": 10.0,
+        #: Extra [delta_deg_s, epsilon_deg] conditions evaluated with the training condition;
+        #: when set, ``best_policy.pt`` is the fall-free evaluation with the best worst-case
+        #: eta_PF over all of them (one episode of ``selection_seconds`` each).
+        "selection_conditions": [],
+        "selection_seconds": 10.0,
+    },
     # Optional warm start (off by default): transitions of a baseline controller put into the
     # replay buffer before SAC starts, and behaviour-cloning steps of the actor on them.
     "demonstrations": {
@@ -125,7 +135,9 @@ def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> d
         if unknown:
             raise ValueError(f"{path}: unknown config keys {sorted(unknown)}")
         cfg = deep_update(cfg, data)
-    return deep_update(cfg, overrides or {})
+    cfg = deep_update(cfg, overrides or {})
+    selection_conditions(cfg)  # a bad list fails here, not after the warm start
+    return cfg
 
 
 class NormalizedObservation(gym.ObservationWrapper):
@@ -182,21 +194,35 @@ def _mean_layer(model: SAC) -> tuple[torch.nn.Linear, float]:
     return linear, clip
 
 
-def evaluate_eta(actor: DeterministicActor, cfg: dict[str, Any], seed: int) -> dict[str, float]:
-    """Deterministic episodes at the training condition: eta_PF [%] and mean tilts [deg]."""
+def evaluate_eta(
+    actor: DeterministicActor,
+    cfg: dict[str, Any],
+    seed: int,
+    condition: tuple[float, float] | None = None,
+    episodes: int | None = None,
+    seconds: float | None = None,
+) -> dict[str, float]:
+    """Deterministic episodes: eta_PF [%], mean tilts [deg] and falls.
+
+    At the training condition with ``cfg['eval']``'s episodes and length unless ``condition``
+    (delta [deg/s], epsilon [deg]), ``episodes`` or ``seconds`` say otherwise.
+    """
     ev = cfg["eval"]
+    delta, epsilon = condition or (cfg["env"]["delta_deg_s"], cfg["env"]["epsilon_deg"])
+    episodes = int(ev["episodes"]) if episodes is None else int(episodes)
+    seconds = float(ev["seconds"]) if seconds is None else float(seconds)
     env = DoggoBalanceEnv(
-        delta_deg_s=cfg["env"]["delta_deg_s"],
-        epsilon_deg=cfg["env"]["epsilon_deg"],
+        delta_deg_s=float(delta),
+        epsilon_deg=float(epsilon),
         disturbance=cfg["env"]["disturbance"],
-        episode_seconds=float(ev["seconds"]),
+        episode_seconds=seconds,
         obs_noise=cfg["env"]["obs_noise"],
         action_noise=cfg["env"]["action_noise"],
     )
     sum_pf = sum_robot = 0.0
-    falls = 0
+    falls = steps = 0
     try:
-        for ep in range(int(ev["episodes"])):
+        for ep in range(episodes):
             obs, _ = env.reset(seed=10_000 + seed + ep)
             done = False
             while not done:
@@ -206,12 +232,13 @@ def evaluate_eta(actor: DeterministicActor, cfg: dict[str, Any], seed: int) -> d
                 obs, _, term, trunc, info = env.step(action)
                 sum_pf += info["tilt_bench_rad"]
                 sum_robot += info["tilt_robot_rad"]
+                steps += 1
                 falls += int(term)
                 done = term or trunc
     finally:
         env.close()
     eta = 100.0 * (sum_pf - sum_robot) / sum_pf if sum_pf > 0 else float("nan")
-    n = max(1, int(ev["episodes"]) * int(round(float(ev["seconds"]) * 100)))
+    n = max(1, steps)
     return {
         "eta_pf": eta,
         "tilt_bench_deg": math.degrees(sum_pf / n),
@@ -232,15 +259,53 @@ def env_scale() -> np.ndarray:
     return np.array(contract.ACTION_SCALE_RAD)
 
 
+#: Columns of ``eval.csv``. ``eta_pf_worst`` / ``falls_all``: the worst eta_PF and the falls
+#: over the training condition and ``eval.selection_conditions`` (the selection score).
+EVAL_CSV_COLUMNS = (
+    "steps",
+    "wall_s",
+    "eta_pf",
+    "tilt_bench_deg",
+    "tilt_robot_deg",
+    "falls",
+    "curriculum_level",
+    "eta_pf_worst",
+    "falls_all",
+)
+
+
 def best_eta_in_csv(path: Path) -> float:
-    """Best eta_PF among the fall-free rows of an ``eval.csv`` (-inf when there is none)."""
+    """Best selection score among the fall-free rows of an ``eval.csv`` (-inf when none).
+
+    The score is ``eta_pf_worst`` (falls counted in ``falls_all``); files written before those
+    columns existed score by ``eta_pf`` and ``falls``.
+    """
     with path.open(newline="") as f:
-        etas = [
-            float(r["eta_pf"])
-            for r in csv.DictReader(f)
-            if int(r["falls"]) == 0 and math.isfinite(float(r["eta_pf"]))
-        ]
+        etas = []
+        for r in csv.DictReader(f):
+            eta = r.get("eta_pf_worst") or r["eta_pf"]
+            falls = r.get("falls_all") or r["falls"]
+            if int(falls) == 0 and math.isfinite(float(eta)):
+                etas.append(float(eta))
     return max(etas, default=-float("inf"))
+
+
+def selection_conditions(cfg: dict[str, Any]) -> list[tuple[float, float]]:
+    """``eval.selection_conditions`` as (delta [deg/s], epsilon [deg]) pairs, checked."""
+    out = []
+    for item in cfg["eval"].get("selection_conditions") or []:
+        if not (isinstance(item, (list, tuple)) and len(item) == 2):
+            raise ValueError(
+                f"eval.selection_conditions: expected [delta_deg_s, epsilon_deg] pairs, got {item!r}"
+            )
+        try:
+            d, e = (float(v) for v in item)
+        except (TypeError, ValueError):
+            d = e = float("nan")
+        if not (math.isfinite(d) and math.isfinite(e) and d > 0 and 0 < e < 180):
+            raise ValueError(f"eval.selection_conditions: {item!r} out of range")
+        out.append((d, e))
+    return out
 
 
 class TrainingMonitor(BaseCallback):
@@ -272,17 +337,7 @@ class TrainingMonitor(BaseCallback):
             self.best_eta = best_eta_in_csv(self.csv_path)
         else:
             with self.csv_path.open("w", newline="") as f:
-                csv.writer(f).writerow(
-                    [
-                        "steps",
-                        "wall_s",
-                        "eta_pf",
-                        "tilt_bench_deg",
-                        "tilt_robot_deg",
-                        "falls",
-                        "curriculum_level",
-                    ]
-                )
+                csv.writer(f).writerow(EVAL_CSV_COLUMNS)
             self.evaluate_now()  # the starting point (after any warm start)
 
     def _on_step(self) -> bool:
@@ -297,7 +352,14 @@ class TrainingMonitor(BaseCallback):
 
     def evaluate_now(self) -> dict[str, float]:
         actor = actor_from_sac(self.model)
-        res = evaluate_eta(actor, self.cfg, seed=int(self.cfg["seed"]))
+        seed = int(self.cfg["seed"])
+        res = evaluate_eta(actor, self.cfg, seed=seed)
+        worst, falls_all = res["eta_pf"], res["falls"]
+        sel_s = float(self.cfg["eval"].get("selection_seconds", self.cfg["eval"]["seconds"]))
+        for cond in selection_conditions(self.cfg):
+            r = evaluate_eta(actor, self.cfg, seed=seed, condition=cond, episodes=1, seconds=sel_s)
+            worst, falls_all = min(worst, r["eta_pf"]), falls_all + r["falls"]
+        res["eta_pf_worst"], res["falls_all"] = worst, falls_all
         self.last_eta = res["eta_pf"]
         level = getattr(self.training_env.envs[0].unwrapped, "curriculum", None)
         lv = level.level if level is not None else float("nan")
@@ -312,16 +374,21 @@ class TrainingMonitor(BaseCallback):
                     f"{res['tilt_robot_deg']:.4f}",
                     res["falls"],
                     f"{lv:.2f}",
+                    f"{worst:.3f}",
+                    falls_all,
                 ]
             )
         self.logger.record("eval/eta_pf", res["eta_pf"])
         self.logger.record("eval/tilt_robot_deg", res["tilt_robot_deg"])
+        self.logger.record("eval/eta_pf_worst", worst)
         self.logger.record("curriculum/level", lv)
-        if res["eta_pf"] > self.best_eta and res["falls"] == 0:
-            self.best_eta = res["eta_pf"]
+        if worst > self.best_eta and falls_all == 0:
+            self.best_eta = worst
             save_policy(actor, self.run_dir / "best_policy.pt", export_config(self.cfg))
         if self.bar is not None:
-            self.bar.set_postfix_str(f"eta_PF={res['eta_pf']:.1f}% level={lv:.2f}")
+            self.bar.set_postfix_str(
+                f"eta_PF={res['eta_pf']:.1f}% worst={worst:.1f}% level={lv:.2f}"
+            )
         return res
 
     def _on_training_end(self) -> None:

@@ -9,7 +9,13 @@ import yaml
 
 from doggo_policy import contract
 from doggo_policy.policy_file import PolicyFileError, load_policy
-from doggo_sim.train import actor_from_sac, load_config, main
+from doggo_sim.train import (
+    actor_from_sac,
+    best_eta_in_csv,
+    evaluate_eta,
+    load_config,
+    main,
+)
 
 
 def _tiny_overrides(tmp_path):
@@ -80,7 +86,7 @@ def test_train_export_resume(tmp_path):
     # a fall-free evaluation better than any the tiny run can reach is on record before it.
     best_before = (run / "best_policy.pt").read_bytes()
     with (run / "eval.csv").open("a") as f:
-        f.write("300,1.0,99.000,5.0,0.05,0,nan\n")
+        f.write("300,1.0,99.000,5.0,0.05,0,nan,99.000,0\n")
     assert main(["--run-dir", str(run), "--resume", "--total-steps", "400", "--quiet"]) == 0
     import json
 
@@ -134,3 +140,50 @@ def test_bc_regularized_actor_step_pulls_toward_demonstrations(tmp_path):
         assert opt.param_groups is model.actor.optimizer.param_groups
         assert "state" in opt.state_dict()
     env.close()
+
+
+def test_selection_conditions_score_the_worst_condition(tmp_path):
+    """With eval.selection_conditions the CSV's worst eta is the minimum over all conditions,
+    recomputed here from the exported final policy, and the best file is chosen by it."""
+    run = tmp_path / "run"
+    cfg_path = _tiny_overrides(tmp_path)
+    cfg = yaml.safe_load(cfg_path.read_text())
+    cfg["eval"]["selection_conditions"] = [[50.0, 45.0], [200.0, 120.0]]
+    cfg["eval"]["selection_seconds"] = 0.5
+    cfg_path.write_text(yaml.safe_dump(cfg))
+    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--quiet"]) == 0
+    import csv
+    import json
+
+    with (run / "eval.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        assert float(r["eta_pf_worst"]) <= float(r["eta_pf"]) + 1e-9
+        assert int(r["falls_all"]) >= int(r["falls"])
+    resolved = load_config(run / "config.yaml")
+    final = load_policy(run / "policy.pt").module
+    seed = int(resolved["seed"])
+    etas = [float(rows[-1]["eta_pf"])]
+    for cond in resolved["eval"]["selection_conditions"]:
+        etas.append(evaluate_eta(final, resolved, seed, tuple(cond), 1, 0.5)["eta_pf"])
+    assert float(rows[-1]["eta_pf_worst"]) == pytest.approx(min(etas), abs=2e-3)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["best_eta_pf"] == pytest.approx(best_eta_in_csv(run / "eval.csv"), abs=2e-3)
+
+
+def test_best_eta_in_csv_reads_files_without_selection_columns(tmp_path):
+    path = tmp_path / "eval.csv"
+    path.write_text(
+        "steps,wall_s,eta_pf,tilt_bench_deg,tilt_robot_deg,falls,curriculum_level\n"
+        "0,1.0,50.0,5.0,1.0,0,0.5\n"
+        "100,2.0,70.0,5.0,1.0,1,0.5\n"
+    )
+    assert best_eta_in_csv(path) == pytest.approx(50.0)
+
+
+@pytest.mark.parametrize("bad", [[[100.0]], [[100.0, 190.0]], [["x", 90.0]], [[-5.0, 90.0]]])
+def test_bad_selection_conditions_refused(tmp_path, bad):
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump({"eval": {"selection_conditions": bad}}))
+    with pytest.raises(ValueError, match="selection_conditions"):
+        load_config(path)
