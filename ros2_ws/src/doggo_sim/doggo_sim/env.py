@@ -48,6 +48,8 @@ class DoggoBalanceEnv(gym.Env):
     """Doggo on the 3-DoF bench (see module docstring)."""
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 25}
+    #: Longest observation delay the env can model [control periods].
+    MAX_LATENCY_STEPS = 7
 
     def __init__(
         self,
@@ -75,6 +77,7 @@ class DoggoBalanceEnv(gym.Env):
         trunk_mass_kg: float | None = None,
         velocity_scale: float = 1.0,
         torque_scale: float = 1.0,
+        obs_latency_steps: int = 0,
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
@@ -88,6 +91,12 @@ class DoggoBalanceEnv(gym.Env):
         ):
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v}")
+        if isinstance(obs_latency_steps, bool) or int(obs_latency_steps) != obs_latency_steps:
+            raise ValueError(f"obs_latency_steps must be an integer, got {obs_latency_steps!r}")
+        if not 0 <= int(obs_latency_steps) <= self.MAX_LATENCY_STEPS:
+            raise ValueError(
+                f"obs_latency_steps must be in [0, {self.MAX_LATENCY_STEPS}], got {obs_latency_steps}"
+            )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}")
         self.profile_cfg = ProfileConfig(
@@ -112,9 +121,17 @@ class DoggoBalanceEnv(gym.Env):
         self.drift_weight = drift_weight
         self.max_drift_m = max_drift_m
         self.randomization = randomization or RandomizationConfig()
+        lo, hi = self.randomization.latency_steps
+        if not 0 <= lo <= hi <= self.MAX_LATENCY_STEPS:
+            raise ValueError(
+                f"randomization latency_steps must satisfy 0 <= lo <= hi <= "
+                f"{self.MAX_LATENCY_STEPS}, got {self.randomization.latency_steps}"
+            )
         self.trunk_mass_kg = trunk_mass_kg
         self.velocity_scale = velocity_scale
         self.torque_scale = torque_scale
+        #: Fixed observation delay [control periods] where randomisation is off.
+        self.obs_latency_steps = int(obs_latency_steps)
         self.render_mode = render_mode
         self.curriculum = DisturbanceCurriculum(curriculum_config, seed=0) if curriculum else None
         self.observation_space = gym.spaces.Box(
@@ -129,7 +146,7 @@ class DoggoBalanceEnv(gym.Env):
         self._mount = (0.0, 0.0, 0.0, 1.0)
         self._pose = self.world.trunk_pose()  #: trunk pose after the last step
         self._euler = to_rpy(self._pose[1])  #: its roll, pitch, yaw
-        self._obs_queue: deque[np.ndarray] = deque(maxlen=8)
+        self._obs_queue: deque[np.ndarray] = deque(maxlen=self.MAX_LATENCY_STEPS + 1)
         self._prev_action = np.zeros(contract.ACTION_SIZE)
         self._sum_pf = 0.0
         self._sum_robot = 0.0
@@ -207,8 +224,10 @@ class DoggoBalanceEnv(gym.Env):
             self._mount = from_rpy(
                 float(self._rng.uniform(-err, err)), float(self._rng.uniform(-err, err)), 0.0
             )
-        elif self.trunk_mass_kg is not None:
-            self.world.set_trunk_mass(self.trunk_mass_kg)
+        else:
+            self._latency = self.obs_latency_steps
+            if self.trunk_mass_kg is not None:
+                self.world.set_trunk_mass(self.trunk_mass_kg)
         # Settle on the platform held at the profile's t = 0 pose, then start its clock.
         self.world.reset(DisturbanceProfile(cfg), frozen=True)
         hold = _NOMINAL.copy()

@@ -64,6 +64,7 @@ class RunSpec:
     trunk_mass_kg: float | None = None
     velocity_scale: float = 1.0
     torque_scale: float = 1.0
+    latency_steps: int = 0  #: observation delay [control periods]
     ramp_rate_deg_s: float = 1.0
     record_series: bool = False
     ref19_model: str | None = None  #: REF19 model file (None: the cached default)
@@ -172,6 +173,7 @@ def run_one(spec: RunSpec) -> RunResult:
         trunk_mass_kg=spec.trunk_mass_kg,
         velocity_scale=spec.velocity_scale,
         torque_scale=spec.torque_scale,
+        obs_latency_steps=spec.latency_steps,
     )
     nominal = np.array(contract.NOMINAL_POSITIONS)
     scale = np.array(contract.ACTION_SCALE_RAD)
@@ -393,6 +395,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trunk-mass", type=float, help="trunk mass [kg] (Fig. 10)")
     ap.add_argument("--velocity-scale", type=float, default=1.0, help="e_v (Fig. 10)")
     ap.add_argument("--torque-scale", type=float, default=1.0, help="e_t (Fig. 10)")
+    ap.add_argument(
+        "--latency-steps",
+        type=int,
+        default=0,
+        help="observation delay [control periods] between sensing and the controller",
+    )
     ap.add_argument("--series", action="store_true", help="per-sample tilts in the JSON")
     ap.add_argument("--ray-address", help="run on Ray at this address ('local': start one)")
     args = ap.parse_args(argv)
@@ -409,6 +417,10 @@ def main(argv: list[str] | None = None) -> int:
             args.trunk_mass > 0 and math.isfinite(args.trunk_mass)
         ):
             raise ValueError("--trunk-mass must be > 0")
+        from doggo_sim.env import DoggoBalanceEnv
+
+        if not 0 <= args.latency_steps <= DoggoBalanceEnv.MAX_LATENCY_STEPS:
+            raise ValueError(f"--latency-steps must be in [0, {DoggoBalanceEnv.MAX_LATENCY_STEPS}]")
         if "EG" in groups:
             from doggo_policy.policy_file import PolicyFileError, bundled_policy_path, load_policy
 
@@ -436,6 +448,7 @@ def main(argv: list[str] | None = None) -> int:
         trunk_mass_kg=args.trunk_mass,
         velocity_scale=args.velocity_scale,
         torque_scale=args.torque_scale,
+        latency_steps=args.latency_steps,
         record_series=args.series,
         ref19_model=args.ref19_model,
     )

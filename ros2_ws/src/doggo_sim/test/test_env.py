@@ -106,6 +106,30 @@ def test_bad_settings_raise_clear_errors():
         env.close()
 
 
+def test_fixed_observation_latency_delays_observations_exactly():
+    """obs_latency_steps k: the observation at step t is the latency-free one of step t - k."""
+
+    def run(k):
+        env = DoggoBalanceEnv(obs_noise=0.0, action_noise=0.0, obs_latency_steps=k)
+        try:
+            obs = [env.reset(seed=3)[0]]
+            for i in range(12):
+                a = 0.3 * np.sin(0.7 * i + np.arange(8))  # the same open-loop actions
+                obs.append(env.step(a)[0])
+            return np.array(obs)
+        finally:
+            env.close()
+
+    free, late = run(0), run(2)
+    assert np.array_equal(late[5:], free[3:-2])
+    assert not np.array_equal(late[5:], free[5:])
+    for bad in (-1, 8, 1.5, True):
+        with pytest.raises(ValueError, match="obs_latency_steps"):
+            DoggoBalanceEnv(obs_latency_steps=bad)
+    with pytest.raises(ValueError, match="latency_steps"):
+        DoggoBalanceEnv(randomization=RandomizationConfig(enabled=True, latency_steps=(0, 9)))
+
+
 def test_curriculum_rises_as_policy_copes_and_is_deterministic():
     c = DisturbanceCurriculum(CurriculumConfig(start_level=0.2), seed=4)
     draws = [c.draw(100, 90)]

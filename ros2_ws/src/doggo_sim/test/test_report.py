@@ -61,6 +61,18 @@ def test_evaluate_cli_ramp_flags(files, tmp_path, capsys):
     assert main(["--groups", "NOPE"]) == 2
 
 
+def test_evaluate_cli_latency_steps(files, tmp_path):
+    """--latency-steps delays what the controller sees: the same controller does worse."""
+    out = tmp_path / "lat.json"
+    base = ["--groups", "LEVEL", "--seconds", "3", "--workers", "1", "--no-progress"]
+    etas = []
+    for k in ("0", "3"):
+        assert main([*base, "--latency-steps", k, "--json", str(out)]) == 0
+        etas.append(json.loads(out.read_text())["results"][0]["eta_pf"])
+    assert etas[1] < etas[0] - 1.0
+    assert main([*base, "--latency-steps", "8"]) == 2
+
+
 def test_report_contains_every_table_and_figure(files, tmp_path):
     policy, model = files
     out = tmp_path / "rep"
