@@ -1,0 +1,40 @@
+"""The bundled policy file meets the project's bar: better than the paper in all 18 conditions.
+
+Issue 4's acceptance: at delta = 100 deg/s, epsilon = 90 deg eta_PF >= 75 % and eta_CG >= 80 %
+(paper 70.54 / 78.53 %), and no fall in any condition of Table 1. The mission asks for better
+balance than the paper in every condition, so eta_PF and eta_CG are checked against the
+paper's Table 2 at each of the 18 (30 s runs, seed 0, the paper's 5 % noise, as in TRAINING.md).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from doggo_policy.policy_file import bundled_policy_path, load_policy
+from doggo_sim.evaluate import PAPER_CONDITIONS, evaluate
+from doggo_sim.report import PAPER_ETA
+
+
+@pytest.fixture(scope="module")
+def results():
+    path = bundled_policy_path()
+    load_policy(path)  # the file matches the contract (raises otherwise)
+    rows = evaluate(list(PAPER_CONDITIONS), ["CG", "EG"], seconds=30.0, seed=0, progress=False)
+    return {(r.delta_deg_s, r.epsilon_deg): r for r in rows if r.group == "EG"}
+
+
+def test_training_condition_beats_the_issue_bar(results):
+    r = results[(100.0, 90.0)]
+    assert not r.fell
+    assert r.eta_pf >= 75.0 and r.eta_cg >= 80.0, (r.eta_pf, r.eta_cg)
+
+
+def test_no_fall_and_better_than_the_paper_in_every_condition(results):
+    assert len(results) == 18
+    worse = []
+    for (d, e), r in results.items():
+        assert not r.fell, f"falls at {d:.0f}/{e:.0f}"
+        paper_pf, paper_cg = PAPER_ETA["EG"][(int(d), int(e))]
+        if not (r.eta_pf > paper_pf and r.eta_cg > paper_cg):
+            worse.append((d, e, r.eta_pf, paper_pf, r.eta_cg, paper_cg))
+    assert not worse, worse
