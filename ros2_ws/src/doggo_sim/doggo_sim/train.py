@@ -28,6 +28,7 @@ import yaml
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.utils import configure_logger
 from tqdm import tqdm
 
 from doggo_policy.policy_file import DeterministicActor, observation_normalization, save_policy
@@ -614,6 +615,9 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
     if reset and cfg["demonstrations"].get("controller"):
         add_demonstrations(model, env, cfg, demos_path)
     install_bc_term(model, cfg, demos_path)
+    # TensorBoard logger set here, not by learn(): the critic warm-up above installs a silent
+    # logger, and SB3 keeps a logger that was set by hand (the run had no tb/ logs at all).
+    model.set_logger(configure_logger(0, str(run_dir / "tb"), "sac", reset))
     cb = TrainingMonitor(cfg, run_dir, start, quiet)
     remaining = int(cfg["total_steps"]) - int(model.num_timesteps)
     if remaining > 0:

@@ -30,7 +30,12 @@ def _tiny_overrides(tmp_path):
         },
         "eval": {"every_steps": 200, "episodes": 1, "seconds": 0.5},
         "checkpoint_every_steps": 200,
-        "demonstrations": {"controller": "level", "steps": 150, "bc_steps": 5},
+        "demonstrations": {
+            "controller": "level",
+            "steps": 150,
+            "bc_steps": 5,
+            "critic_warmup_steps": 5,  # the warm-up's own logger must not silence TensorBoard
+        },
     }
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(cfg))
