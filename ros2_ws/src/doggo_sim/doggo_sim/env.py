@@ -144,6 +144,14 @@ class DoggoBalanceEnv(gym.Env):
         self._step = 0
         self._latency = 0
         self._mount = (0.0, 0.0, 0.0, 1.0)
+        #: This episode's trunk mass, friction, motor strength, IMU mount roll / pitch error.
+        self._hidden: tuple[float, ...] = (
+            contract.TRUNK_MASS_KG,
+            self.sim_cfg.robot.foot_friction,
+            1.0,
+            0.0,
+            0.0,
+        )
         self._pose = self.world.trunk_pose()  #: trunk pose after the last step
         self._euler = to_rpy(self._pose[1])  #: its roll, pitch, yaw
         self._obs_queue: deque[np.ndarray] = deque(maxlen=self.MAX_LATENCY_STEPS + 1)
@@ -169,6 +177,18 @@ class DoggoBalanceEnv(gym.Env):
         self._obs_queue.append(self._measure(quat))
         idx = max(0, len(self._obs_queue) - 1 - self._latency)
         return self._obs_queue[idx].astype(np.float32)
+
+    def privileged_state(self) -> np.ndarray:
+        """What the policy cannot observe, for an asymmetric critic (training only).
+
+        The latest measurement without the observation delay (28, contract layout), then the
+        delay [control periods], trunk mass [kg], foot friction, motor strength and the IMU
+        mount's roll and pitch errors [rad] of this episode.
+        """
+        latest = self._obs_queue[-1] if self._obs_queue else np.zeros(contract.OBSERVATION_SIZE)
+        return np.concatenate(
+            [latest, np.array([float(self._latency), *self._hidden], dtype=np.float32)]
+        ).astype(np.float32)
 
     def _info(self, tilt_robot: float, tilt_bench: float) -> dict[str, Any]:
         n = max(1, self._step)
@@ -216,18 +236,23 @@ class DoggoBalanceEnv(gym.Env):
         }
         r = self.randomization
         if r.enabled:
-            self.world.set_trunk_mass(float(self._rng.uniform(*r.trunk_mass_kg)))
-            self.world.set_friction(float(self._rng.uniform(*r.foot_friction)))
-            self.world.set_motor_strength(float(self._rng.uniform(*r.motor_strength)))
+            mass = float(self._rng.uniform(*r.trunk_mass_kg))
+            friction = float(self._rng.uniform(*r.foot_friction))
+            strength = float(self._rng.uniform(*r.motor_strength))
+            self.world.set_trunk_mass(mass)
+            self.world.set_friction(friction)
+            self.world.set_motor_strength(strength)
             self._latency = int(self._rng.integers(r.latency_steps[0], r.latency_steps[1] + 1))
             err = math.radians(r.imu_mount_error_deg)
-            self._mount = from_rpy(
-                float(self._rng.uniform(-err, err)), float(self._rng.uniform(-err, err)), 0.0
-            )
+            roll, pitch = float(self._rng.uniform(-err, err)), float(self._rng.uniform(-err, err))
+            self._mount = from_rpy(roll, pitch, 0.0)
+            self._hidden = (mass, friction, strength, roll, pitch)
         else:
             self._latency = self.obs_latency_steps
             if self.trunk_mass_kg is not None:
                 self.world.set_trunk_mass(self.trunk_mass_kg)
+            mass = self.trunk_mass_kg or contract.TRUNK_MASS_KG
+            self._hidden = (mass, self.sim_cfg.robot.foot_friction, 1.0, 0.0, 0.0)
         # Settle on the platform held at the profile's t = 0 pose, then start its clock.
         self.world.reset(DisturbanceProfile(cfg), frozen=True)
         hold = _NOMINAL.copy()

@@ -28,7 +28,9 @@ import yaml
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.utils import configure_logger
+from stable_baselines3.sac.policies import Actor, SACPolicy
 from tqdm import tqdm
 
 from doggo_policy.policy_file import DeterministicActor, observation_normalization, save_policy
@@ -71,6 +73,9 @@ DEFAULTS: dict[str, Any] = {
         "net_arch": [256, 256],
         "initial_log_std": -2.0,
         "actor_lr_scale": 1.0,
+        #: Asymmetric actor-critic: the critics also see the undelayed measurement and the
+        #: episode's randomised parameters (PrivilegedObservation); the actor does not.
+        "privileged_critic": False,
     },
     "eval": {
         "every_steps": 10_000,
@@ -152,6 +157,73 @@ class NormalizedObservation(gym.ObservationWrapper):
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         return ((observation - self._offset) / self._scale).astype(np.float32)
+
+
+class PrivilegedObservation(gym.ObservationWrapper):
+    """Appends the env's :meth:`~DoggoBalanceEnv.privileged_state` for an asymmetric critic.
+
+    The first 28 numbers stay the policy's (normalised) observation: :class:`AsymmetricSACPolicy`
+    gives the actor only those, the critics everything. The undelayed measurement gets the
+    policy's normalisation, the episode parameters a fixed one around their nominal values.
+    """
+
+    #: Offset and scale of (delay, trunk mass, friction, motor strength, mount roll, pitch).
+    HIDDEN_OFFSET = np.array([1.5, 3.1, 0.85, 0.95, 0.0, 0.0], dtype=np.float32)
+    HIDDEN_SCALE = np.array([1.5, 0.5, 0.25, 0.15, 0.035, 0.035], dtype=np.float32)
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        offset, scale = observation_normalization()
+        self._offset = np.asarray(offset, dtype=np.float32)
+        self._scale = np.asarray(scale, dtype=np.float32)
+        n = env.observation_space.shape[0] * 2 + len(self.HIDDEN_OFFSET)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        priv = self.env.unwrapped.privileged_state()
+        n = len(self._offset)
+        latest = (priv[:n] - self._offset) / self._scale
+        hidden = (priv[n:] - self.HIDDEN_OFFSET) / self.HIDDEN_SCALE
+        return np.concatenate([observation, latest, hidden]).astype(np.float32)
+
+
+class FirstObservations(BaseFeaturesExtractor):
+    """The actor's features: the policy's own 28 observations, nothing privileged."""
+
+    def __init__(self, observation_space: gym.spaces.Box) -> None:
+        from doggo_policy import contract
+
+        super().__init__(observation_space, features_dim=contract.OBSERVATION_SIZE)
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return observations[..., : self.features_dim]
+
+
+class AsymmetricSACPolicy(SACPolicy):
+    """SB3's SAC policy whose actor sees only the contract observation (deployable as is) and
+    whose critics also see :class:`PrivilegedObservation`'s extra state (training only)."""
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
+        kwargs = self._update_features_extractor(
+            self.actor_kwargs, FirstObservations(self.observation_space)
+        )
+        return Actor(**kwargs).to(self.device)
+
+
+def policy_observation(obs: np.ndarray) -> np.ndarray:
+    """The policy's normalised 28 observations of a (possibly privileged) training observation."""
+    from doggo_policy import contract
+
+    return obs[..., : contract.OBSERVATION_SIZE]
+
+
+def training_env(cfg: dict[str, Any], seed_offset: int = 0) -> gym.Env:
+    """The env SAC trains on: normalised observations, plus the privileged state where
+    ``sac.privileged_critic`` is on."""
+    env: gym.Env = NormalizedObservation(make_env(cfg, seed_offset))
+    if cfg["sac"].get("privileged_critic"):
+        env = PrivilegedObservation(env)
+    return env
 
 
 def make_env(cfg: dict[str, Any], seed_offset: int = 0) -> DoggoBalanceEnv:
@@ -477,7 +549,7 @@ def add_demonstrations(
     ctrl.reset()
     actions, observations = [], []
     for _ in range(int(demo["steps"])):
-        raw = obs * obs_scale + offset  # back to contract units for the controller
+        raw = policy_observation(obs) * obs_scale + offset  # contract units for the controller
         clean = np.clip((ctrl(raw) - nominal) / scale, -0.999, 0.999)
         noise = float(demo["action_noise"]) * rng.standard_normal(clean.shape)
         a = np.clip(clean + noise, -0.999, 0.999)
@@ -573,8 +645,9 @@ def new_model(cfg: dict[str, Any], env: gym.Env, tensorboard_log: str | None = N
     net_arch = list(sac.pop("net_arch"))
     initial_log_std = float(sac.pop("initial_log_std"))
     WarmStartSAC.actor_lr_scale = float(sac.pop("actor_lr_scale"))
+    privileged = bool(sac.pop("privileged_critic"))
     model = WarmStartSAC(
-        "MlpPolicy",
+        AsymmetricSACPolicy if privileged else "MlpPolicy",
         env,
         seed=int(cfg["seed"]),
         policy_kwargs={"net_arch": net_arch, "activation_fn": torch.nn.ReLU},
@@ -600,7 +673,7 @@ def train(cfg: dict[str, Any], run_dir: Path, resume: bool = False, quiet: bool 
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg["torch_threads"]))
     (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
-    env = Monitor(NormalizedObservation(make_env(cfg)))
+    env = Monitor(training_env(cfg))
     ck = run_dir / "checkpoints" / "latest_model.zip"
     if resume and ck.exists():
         WarmStartSAC.actor_lr_scale = float(cfg["sac"]["actor_lr_scale"])

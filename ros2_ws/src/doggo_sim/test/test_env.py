@@ -130,6 +130,31 @@ def test_fixed_observation_latency_delays_observations_exactly():
         DoggoBalanceEnv(randomization=RandomizationConfig(enabled=True, latency_steps=(0, 9)))
 
 
+def test_privileged_state_holds_the_undelayed_measurement_and_episode_parameters():
+    env = DoggoBalanceEnv(obs_noise=0.0, action_noise=0.0, obs_latency_steps=0, trunk_mass_kg=3.4)
+    try:
+        obs, _ = env.reset(seed=0)
+        obs, *_ = env.step(np.zeros(8))
+        priv = env.privileged_state()
+        np.testing.assert_array_equal(priv[: contract.OBSERVATION_SIZE], obs)
+        assert priv[contract.OBSERVATION_SIZE :].tolist() == pytest.approx(
+            [0.0, 3.4, env.sim_cfg.robot.foot_friction, 1.0, 0.0, 0.0]
+        )
+    finally:
+        env.close()
+    rnd = RandomizationConfig(enabled=True, latency_steps=(3, 3), trunk_mass_kg=(2.7, 2.7))
+    env = DoggoBalanceEnv(randomization=rnd)
+    try:
+        env.reset(seed=0)
+        delayed, *_ = env.step(np.zeros(8))
+        priv = env.privileged_state()
+        assert priv[contract.OBSERVATION_SIZE] == 3.0
+        assert priv[contract.OBSERVATION_SIZE + 1] == pytest.approx(2.7)
+        assert not np.array_equal(priv[: contract.OBSERVATION_SIZE], delayed)
+    finally:
+        env.close()
+
+
 def test_curriculum_rises_as_policy_copes_and_is_deterministic():
     c = DisturbanceCurriculum(CurriculumConfig(start_level=0.2), seed=4)
     draws = [c.draw(100, 90)]

@@ -192,3 +192,46 @@ def test_bad_selection_conditions_refused(tmp_path, bad):
     path.write_text(yaml.safe_dump({"eval": {"selection_conditions": bad}}))
     with pytest.raises(ValueError, match="selection_conditions"):
         load_config(path)
+
+
+def test_privileged_critic_actor_sees_only_the_contract_observation(tmp_path):
+    """sac.privileged_critic: the critics see 62 numbers (observation, undelayed measurement,
+    episode parameters), the actor and the exported file only the contract's 28."""
+    from stable_baselines3 import SAC
+
+    run = tmp_path / "run"
+    cfg_path = _tiny_overrides(tmp_path)
+    cfg = yaml.safe_load(cfg_path.read_text())
+    cfg["sac"]["privileged_critic"] = True
+    cfg["randomization"] = {"enabled": True, "latency_steps": [0, 3]}
+    cfg_path.write_text(yaml.safe_dump(cfg))
+    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--quiet"]) == 0
+    model = SAC.load(run / "checkpoints" / "latest_model.zip", device="cpu")
+    n = contract.OBSERVATION_SIZE
+    assert model.observation_space.shape == (2 * n + 6,)
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(200, 2 * n + 6)).astype(np.float32)
+    other = obs.copy()
+    other[:, n:] = rng.normal(size=(200, n + 6))  # only the privileged part differs
+    a1, _ = model.predict(obs, deterministic=True)
+    a2, _ = model.predict(other, deterministic=True)
+    np.testing.assert_array_equal(a1, a2)
+    with torch.no_grad():
+        q1 = model.critic(torch.as_tensor(obs), torch.as_tensor(a1))[0]
+        q2 = model.critic(torch.as_tensor(other), torch.as_tensor(a1))[0]
+    assert not torch.allclose(q1, q2), "the critics must use the privileged state"
+    # The exported file (28 inputs, contract units) equals the SB3 actor.
+    from doggo_policy.policy_file import observation_normalization
+
+    off, sc = (np.asarray(v, dtype=np.float32) for v in observation_normalization())
+    raw = obs[:, :n] * sc + off
+    expected = np.clip(
+        np.array(contract.NOMINAL_POSITIONS) + np.array(contract.ACTION_SCALE_RAD) * a1,
+        contract.JOINT_LOWER_RAD,
+        contract.JOINT_UPPER_RAD,
+    )
+    with torch.inference_mode():
+        got = load_policy(run / "policy.pt").module(torch.as_tensor(raw)).numpy()
+    assert np.max(np.abs(got - expected)) < 1e-5
+    # Resume rebuilds the asymmetric policy from the checkpoint.
+    assert main(["--run-dir", str(run), "--resume", "--total-steps", "400", "--quiet"]) == 0
