@@ -86,6 +86,8 @@ DEFAULTS: dict[str, Any] = {
         #: eta_PF over all of them (one episode of ``selection_seconds`` each).
         "selection_conditions": [],
         "selection_seconds": 10.0,
+        #: Observation delay [control periods] of every evaluation (the rig has 2-3; 0 = none).
+        "latency_steps": 0,
     },
     # Optional warm start (off by default): transitions of a baseline controller put into the
     # replay buffer before SAC starts, and behaviour-cloning steps of the actor on them.
@@ -291,6 +293,7 @@ def evaluate_eta(
         episode_seconds=seconds,
         obs_noise=cfg["env"]["obs_noise"],
         action_noise=cfg["env"]["action_noise"],
+        obs_latency_steps=int(ev.get("latency_steps", 0)),
     )
     sum_pf = sum_robot = 0.0
     falls = steps = 0

@@ -235,3 +235,16 @@ def test_privileged_critic_actor_sees_only_the_contract_observation(tmp_path):
     assert np.max(np.abs(got - expected)) < 1e-5
     # Resume rebuilds the asymmetric policy from the checkpoint.
     assert main(["--run-dir", str(run), "--resume", "--total-steps", "400", "--quiet"]) == 0
+
+
+def test_evaluation_latency_is_applied(tmp_path):
+    """eval.latency_steps delays what the evaluated policy sees: LEVEL's clone does worse."""
+    cfg = load_config(_tiny_overrides(tmp_path))
+    from doggo_policy import policy_file
+
+    actor = policy_file.load_policy(policy_file.bundled_policy_path()).module
+    cfg["eval"]["seconds"] = 3.0
+    fresh = evaluate_eta(actor, cfg, 0)["eta_pf"]
+    cfg["eval"]["latency_steps"] = 3
+    late = evaluate_eta(actor, cfg, 0)["eta_pf"]
+    assert late < fresh - 1.0, (fresh, late)
