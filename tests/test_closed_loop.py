@@ -189,7 +189,7 @@ def test_closed_loop_matches_evaluate_and_records_every_period(graph, policy_pat
     bag = tmp_path / "bag"
     tm_json = tmp_path / "tilt_monitor.json"
     sim_json = tmp_path / "sim_node.json"
-    graph.start("doggo_policy", "record", output=str(bag), use_sim_time=True)
+    recorder = graph.start("doggo_policy", "record", output=str(bag), use_sim_time=True)
     graph.start("doggo_policy", "tilt_monitor", summary_json=str(tm_json), warmup_s=0.0)
     graph.start(
         "doggo_policy",
@@ -199,6 +199,14 @@ def test_closed_loop_matches_evaluate_and_records_every_period(graph, policy_pat
         use_sim_time=True,
         recover_periods=1,  # no extra nominal periods at start: the same actions as evaluate
     )
+    # sim_node cannot see whether the recorder has matched balance's /joint_commands publisher
+    # (with a fixed 1 s delay instead, a fresh-clone CI run lost the first 330 commands): the
+    # recorder logs its matches, so the sim starts only after that one.
+    deadline = time.monotonic() + 60.0
+    matched = f"matched {contract.topic('joint_commands')}: 1 publisher(s)"
+    while matched not in recorder.log():
+        assert time.monotonic() < deadline, recorder.log()[-3000:]
+        time.sleep(0.05)
     sim = graph.start(
         "doggo_sim",
         "sim_node",
@@ -209,7 +217,7 @@ def test_closed_loop_matches_evaluate_and_records_every_period(graph, policy_pat
         duration_s=SIM_SECONDS,
         startup_timeout_s=30.0,
         wait_for_nodes=["balance", "record", "tilt_monitor"],
-        start_delay_s=1.0,  # the recorder must also match balance's /joint_commands
+        start_delay_s=0.5,  # balance -> recorder is matched (above); the sim's own topics too
         summary_json=str(sim_json),
     )
     # The in-process reference runs while the node processes start up.

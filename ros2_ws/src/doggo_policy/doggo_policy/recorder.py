@@ -31,8 +31,10 @@ import sys
 import time
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -143,6 +145,9 @@ class Recorder(Node):
                 lambda data, s=spec: self._on_message(s, data),
                 qos,
                 raw=True,
+                event_callbacks=SubscriptionEventCallbacks(
+                    matched=lambda st, topic=spec.name: self._on_matched(topic, st)
+                ),
             )
         flush = float(self.get_parameter("flush_period_s").value)
         if flush > 0.0:
@@ -150,6 +155,11 @@ class Recorder(Node):
         self.get_logger().info(
             f"recording {len(self.specs)} topics to {self.path} (MCAP, rosbag2 v9)"
         )
+
+    def _on_matched(self, topic: str, status: Any) -> None:
+        """Log each change of a topic's matched publishers: until a publisher is matched, its
+        messages cannot reach the bag (a launch or test can wait for this line)."""
+        self.get_logger().info(f"matched {topic}: {status.current_count} publisher(s)")
 
     def _connection(self, spec: contract.TopicSpec) -> Connection:
         conn = self.connections.get(spec.name)
