@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from doggo_policy.policy_file import load_policy, observation_normalization
-from doggo_sim.train import env_nominal, env_scale, load_config, make_env
+from doggo_policy.policy_file import load_policy
+from doggo_sim.train import actor_from_sac, env_nominal, env_scale, load_config, make_env
 
 
 def policy_actor(path: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -27,10 +27,9 @@ def policy_actor(path: str) -> Callable[[np.ndarray], np.ndarray]:
     if path.endswith(".zip"):
         from stable_baselines3 import SAC
 
-        model = SAC.load(path, device="cpu")
-        off, sc = (np.asarray(v, dtype=np.float32) for v in observation_normalization())
-        return lambda o: model.predict((o - off) / sc, deterministic=True)[0]
-    module = load_policy(Path(path)).module
+        module = actor_from_sac(SAC.load(path, device="cpu"))  # what the export would hold
+    else:
+        module = load_policy(Path(path)).module
 
     def act(o: np.ndarray) -> np.ndarray:
         with torch.inference_mode():

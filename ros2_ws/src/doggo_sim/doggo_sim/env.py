@@ -145,13 +145,7 @@ class DoggoBalanceEnv(gym.Env):
         self._latency = 0
         self._mount = (0.0, 0.0, 0.0, 1.0)
         #: This episode's trunk mass, friction, motor strength, IMU mount roll / pitch error.
-        self._hidden: tuple[float, ...] = (
-            contract.TRUNK_MASS_KG,
-            self.sim_cfg.robot.foot_friction,
-            1.0,
-            0.0,
-            0.0,
-        )
+        self._hidden: tuple[float, ...] = self._nominal_hidden()
         self._pose = self.world.trunk_pose()  #: trunk pose after the last step
         self._euler = to_rpy(self._pose[1])  #: its roll, pitch, yaw
         self._obs_queue: deque[np.ndarray] = deque(maxlen=self.MAX_LATENCY_STEPS + 1)
@@ -177,6 +171,11 @@ class DoggoBalanceEnv(gym.Env):
         self._obs_queue.append(self._measure(quat))
         idx = max(0, len(self._obs_queue) - 1 - self._latency)
         return self._obs_queue[idx].astype(np.float32)
+
+    def _nominal_hidden(self) -> tuple[float, ...]:
+        """Episode parameters without randomisation: (mass, friction, strength, roll, pitch)."""
+        mass = self.trunk_mass_kg or contract.TRUNK_MASS_KG
+        return (mass, self.sim_cfg.robot.foot_friction, 1.0, 0.0, 0.0)
 
     def privileged_state(self) -> np.ndarray:
         """What the policy cannot observe, for an asymmetric critic (training only).
@@ -251,8 +250,7 @@ class DoggoBalanceEnv(gym.Env):
             self._latency = self.obs_latency_steps
             if self.trunk_mass_kg is not None:
                 self.world.set_trunk_mass(self.trunk_mass_kg)
-            mass = self.trunk_mass_kg or contract.TRUNK_MASS_KG
-            self._hidden = (mass, self.sim_cfg.robot.foot_friction, 1.0, 0.0, 0.0)
+            self._hidden = self._nominal_hidden()
         # Settle on the platform held at the profile's t = 0 pose, then start its clock.
         self.world.reset(DisturbanceProfile(cfg), frozen=True)
         hold = _NOMINAL.copy()

@@ -173,19 +173,18 @@ class PrivilegedObservation(gym.ObservationWrapper):
     HIDDEN_OFFSET = np.array([1.5, 3.1, 0.85, 0.95, 0.0, 0.0], dtype=np.float32)
     HIDDEN_SCALE = np.array([1.5, 0.5, 0.25, 0.15, 0.035, 0.035], dtype=np.float32)
 
-    def __init__(self, env: gym.Env) -> None:
+    def __init__(self, env: NormalizedObservation) -> None:
+        if not isinstance(env, NormalizedObservation):
+            raise TypeError("PrivilegedObservation wraps a NormalizedObservation")
         super().__init__(env)
-        offset, scale = observation_normalization()
-        self._offset = np.asarray(offset, dtype=np.float32)
-        self._scale = np.asarray(scale, dtype=np.float32)
-        n = env.observation_space.shape[0] * 2 + len(self.HIDDEN_OFFSET)
+        self._n = env.observation_space.shape[0]
+        n = self._n * 2 + len(self.HIDDEN_OFFSET)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         priv = self.env.unwrapped.privileged_state()
-        n = len(self._offset)
-        latest = (priv[:n] - self._offset) / self._scale
-        hidden = (priv[n:] - self.HIDDEN_OFFSET) / self.HIDDEN_SCALE
+        latest = self.env.observation(priv[: self._n])  # the policy's normalisation
+        hidden = (priv[self._n :] - self.HIDDEN_OFFSET) / self.HIDDEN_SCALE
         return np.concatenate([observation, latest, hidden]).astype(np.float32)
 
 
