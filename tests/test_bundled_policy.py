@@ -38,3 +38,36 @@ def test_no_fall_and_better_than_the_paper_in_every_condition(results):
         if not (r.eta_pf > paper_pf and r.eta_cg > paper_cg):
             worse.append((d, e, r.eta_pf, paper_pf, r.eta_cg, paper_cg))
     assert not worse, worse
+
+
+@pytest.mark.parametrize("delta", [100.0, 200.0])
+def test_stays_level_and_on_the_spot_for_two_minutes(delta):
+    """Long runs: a policy that shuffles its feet walks off the bench after a minute or two,
+    which the 30 s table cannot see (a candidate with 88 % there fell after 116 s)."""
+    import math
+
+    import numpy as np
+    import torch
+
+    from doggo_policy import contract
+    from doggo_sim.env import DoggoBalanceEnv
+
+    policy = load_policy(bundled_policy_path())
+    nominal, scale = np.array(contract.NOMINAL_POSITIONS), np.array(contract.ACTION_SCALE_RAD)
+    env = DoggoBalanceEnv(delta_deg_s=delta, epsilon_deg=90.0, episode_seconds=120.0)
+    try:
+        obs, _ = env.reset(seed=0)
+        start = env.world.stance_on_platform()
+        while True:
+            with torch.inference_mode():
+                target = policy.module(torch.as_tensor(obs).reshape(1, -1)).numpy().reshape(-1)
+            obs, _, term, trunc, info = env.step((target - nominal) / scale)
+            assert not term, f"fell or left the platform after {info['time_s']:.1f} s"
+            if trunc:
+                break
+        end = env.world.stance_on_platform()
+    finally:
+        env.close()
+    assert info["episode_eta_pf"] >= 0.8, info["episode_eta_pf"]
+    moved = math.hypot(end[0] - start[0], end[1] - start[1])
+    assert moved < 0.10, f"the robot walked {moved * 100:.1f} cm on the platform in 120 s"

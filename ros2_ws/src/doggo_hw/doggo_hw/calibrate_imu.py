@@ -188,25 +188,36 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def open_bus(
+    bus_number: int,
+    address: int,
+    emulate: str = "",
+    bus_factory: Callable[[int], SMBusLike] | None = None,
+) -> tuple[SMBusLike, Callable[[float], None]]:
+    """The I2C bus of the command-line tools and the sleep to pace them with.
+
+    ``emulate``: an emulator preset on virtual time; else ``bus_factory(bus_number)`` when
+    given; else ``smbus2.SMBus(bus_number)`` on real time.
+    """
+    if emulate:
+        from doggo_hw.mpu9250_emulator import from_preset
+
+        emu = from_preset(emulate, address=address)
+        return emu, emu.advance
+    if bus_factory is not None:
+        return bus_factory(bus_number), time.sleep
+    import smbus2
+
+    return smbus2.SMBus(bus_number), time.sleep
+
+
 def main(
     argv: Sequence[str] | None = None, bus_factory: Callable[[int], SMBusLike] | None = None
 ) -> int:
     """CLI entry point; ``bus_factory(bus_number)`` replaces ``smbus2.SMBus`` when given."""
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     args = _parse(argv)
-    sleep: Callable[[float], None] = time.sleep
-    if args.emulate:
-        from doggo_hw.mpu9250_emulator import from_preset
-
-        emu = from_preset(args.emulate, address=args.address)
-        bus: SMBusLike = emu
-        sleep = emu.advance
-    elif bus_factory is not None:
-        bus = bus_factory(args.bus)
-    else:
-        import smbus2
-
-        bus = smbus2.SMBus(args.bus)
+    bus, sleep = open_bus(args.bus, args.address, args.emulate, bus_factory)
     config = Mpu9250Config(
         address=args.address,
         gyro_range_dps=args.gyro_range_dps,

@@ -4,10 +4,13 @@ Observation: the contract's 28 numbers (joint positions, velocities, link-side t
 quaternion with yaw removed).  Action: 8 numbers in [-1, 1]; joint targets are
 ``nominal + phi * a`` (paper Eq. 3 with the stand pose as offset).  Reward: paper Eq. 2,
 ``r = 1 - ||o_b - o_b'|| - k ||p_b - p_b'||`` with k = 0.01 (Euler angles and position of the
-trunk before / after the action), plus two optional shaping terms of ours that are zero by
+trunk before / after the action), plus optional shaping terms of ours that are zero by
 default: ``- tilt_weight * theta_z``, ``- action_rate_weight * ||a - a_prev||^2`` and
 ``- drift_weight * d`` (d: horizontal distance of the trunk from the platform centre, m; a
-policy that shuffles its feet walks off the bench).
+policy that shuffles its feet walks off the bench) and ``- slip_weight * s`` (s: the feet's summed
+speed along the platform surface, m/s, the immediate cause of that drift) and
+``- swing_weight * sum_legs (theta - theta_stand)^2`` (theta: a leg's virtual leg angle, rad;
+levelling needs only the legs' lengths, and swinging them shuffles the feet).
 The episode terminates when theta_z of the robot >= pi/2 (and, only where ``max_drift_m`` is
 set, when the trunk wanders that far from the platform centre) and is truncated after
 ``episode_seconds``.  Noise: multiplicative Gaussian ``obs_noise`` on observations and additive
@@ -26,6 +29,7 @@ import numpy as np
 
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M, MODES, DisturbanceProfile, ProfileConfig
 from doggo_policy import contract
+from doggo_policy.kinematics import motors_to_leg
 from doggo_policy.metrics import tilt_from_quaternion
 from doggo_policy.observation import build_observation
 from doggo_policy.orientation import from_rpy, multiply, normalize, to_rpy
@@ -38,6 +42,14 @@ from doggo_sim.world import DoggoWorld, SimConfig
 
 _NOMINAL = np.array(contract.NOMINAL_POSITIONS)
 _SCALE = np.array(contract.ACTION_SCALE_RAD)
+
+
+def leg_swing(q: np.ndarray) -> list[float]:
+    """Each leg's virtual leg angle theta [rad] for joint positions ``q`` (contract order)."""
+    return [motors_to_leg(float(q[2 * i]), float(q[2 * i + 1]))[0] for i in range(len(q) // 2)]
+
+
+_NOMINAL_SWING = leg_swing(_NOMINAL)
 
 
 #: The env observes through the balance node's own observation builder.
@@ -69,6 +81,8 @@ class DoggoBalanceEnv(gym.Env):
         tilt_weight: float = 0.0,
         action_rate_weight: float = 0.0,
         drift_weight: float = 0.0,
+        slip_weight: float = 0.0,
+        swing_weight: float = 0.0,
         max_drift_m: float | None = None,
         curriculum: bool = False,
         curriculum_config: CurriculumConfig | None = None,
@@ -88,6 +102,8 @@ class DoggoBalanceEnv(gym.Env):
             ("obs_noise", obs_noise),
             ("action_noise", action_noise),
             ("settle_seconds", settle_seconds),
+            ("slip_weight", slip_weight),
+            ("swing_weight", swing_weight),
         ):
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v}")
@@ -119,6 +135,8 @@ class DoggoBalanceEnv(gym.Env):
         self.tilt_weight = tilt_weight
         self.action_rate_weight = action_rate_weight
         self.drift_weight = drift_weight
+        self.slip_weight = slip_weight
+        self.swing_weight = swing_weight
         self.max_drift_m = max_drift_m
         self.randomization = randomization or RandomizationConfig()
         lo, hi = self.randomization.latency_steps
@@ -301,6 +319,13 @@ class DoggoBalanceEnv(gym.Env):
             reward -= self.action_rate_weight * float(np.sum((a - self._prev_action) ** 2))
         if self.drift_weight:
             reward -= self.drift_weight * math.hypot(pos1[0], pos1[1])
+        if self.slip_weight:
+            reward -= self.slip_weight * self.world.foot_slip_speed()
+        if self.swing_weight:
+            swing = leg_swing(self.world.joint_states()[0])
+            reward -= self.swing_weight * sum(
+                (t - t0) ** 2 for t, t0 in zip(swing, _NOMINAL_SWING, strict=True)
+            )
         self._prev_action = a
         fell = tilt >= math.pi / 2
         off_platform = (

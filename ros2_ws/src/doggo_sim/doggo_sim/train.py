@@ -88,6 +88,9 @@ DEFAULTS: dict[str, Any] = {
         "selection_seconds": 10.0,
         #: Observation delay [control periods] of every evaluation (the rig has 2-3; 0 = none).
         "latency_steps": 0,
+        #: An evaluation whose trunk drifted faster than this [mm/s] in any of its episodes
+        #: cannot become best_policy.pt (None: no limit).
+        "max_drift_mm_s": None,
     },
     # Optional warm start (off by default): transitions of a baseline controller put into the
     # replay buffer before SAC starts, and behaviour-cloning steps of the actor on them.
@@ -276,7 +279,11 @@ def evaluate_eta(
     episodes: int | None = None,
     seconds: float | None = None,
 ) -> dict[str, float]:
-    """Deterministic episodes: eta_PF [%], mean tilts [deg] and falls.
+    """Deterministic episodes: eta_PF [%], mean tilts [deg], falls and drift.
+
+    ``drift_mm_s``: the largest distance [mm] the robot's stance moved on the platform
+    (:meth:`DoggoWorld.stance_on_platform`) per second of episode, over the episodes (a policy
+    that shuffles its feet walks off the bench in minutes while its eta_PF over 10 s looks fine).
 
     At the training condition with ``cfg['eval']``'s episodes and length unless ``condition``
     (delta [deg/s], epsilon [deg]), ``episodes`` or ``seconds`` say otherwise.
@@ -296,10 +303,13 @@ def evaluate_eta(
     )
     sum_pf = sum_robot = 0.0
     falls = steps = 0
+    drift = 0.0
     try:
         for ep in range(episodes):
             obs, _ = env.reset(seed=10_000 + seed + ep)
+            x0, y0 = env.world.stance_on_platform()
             done = False
+            ep_steps = 0
             while not done:
                 with torch.inference_mode():
                     tgt = actor(torch.as_tensor(obs).reshape(1, -1)).numpy().reshape(-1)
@@ -308,8 +318,12 @@ def evaluate_eta(
                 sum_pf += info["tilt_bench_rad"]
                 sum_robot += info["tilt_robot_rad"]
                 steps += 1
+                ep_steps += 1
                 falls += int(term)
                 done = term or trunc
+            x1, y1 = env.world.stance_on_platform()
+            seconds_run = ep_steps * env.sim_cfg.control_dt
+            drift = max(drift, 1000.0 * math.hypot(x1 - x0, y1 - y0) / seconds_run)
     finally:
         env.close()
     eta = 100.0 * (sum_pf - sum_robot) / sum_pf if sum_pf > 0 else float("nan")
@@ -319,6 +333,7 @@ def evaluate_eta(
         "tilt_bench_deg": math.degrees(sum_pf / n),
         "tilt_robot_deg": math.degrees(sum_robot / n),
         "falls": falls,
+        "drift_mm_s": drift,
     }
 
 
@@ -334,8 +349,9 @@ def env_scale() -> np.ndarray:
     return np.array(contract.ACTION_SCALE_RAD)
 
 
-#: Columns of ``eval.csv``. ``eta_pf_worst`` / ``falls_all``: the worst eta_PF and the falls
-#: over the training condition and ``eval.selection_conditions`` (the selection score).
+#: Columns of ``eval.csv``. ``eta_pf_worst`` / ``falls_all`` / ``drift_mm_s``: the worst eta_PF,
+#: the falls and the worst drift over the training condition and ``eval.selection_conditions``
+#: (the selection score and what makes a row eligible).
 EVAL_CSV_COLUMNS = (
     "steps",
     "wall_s",
@@ -346,21 +362,31 @@ EVAL_CSV_COLUMNS = (
     "curriculum_level",
     "eta_pf_worst",
     "falls_all",
+    "drift_mm_s",
 )
 
 
-def best_eta_in_csv(path: Path) -> float:
-    """Best selection score among the fall-free rows of an ``eval.csv`` (-inf when none).
+def eligible(falls: int, drift_mm_s: float, cfg: dict[str, Any]) -> bool:
+    """Whether an evaluation may become ``best_policy.pt``: no fall, drift within the limit."""
+    limit = cfg["eval"].get("max_drift_mm_s")
+    return falls == 0 and (limit is None or drift_mm_s <= float(limit))
+
+
+def best_eta_in_csv(path: Path, cfg: dict[str, Any] | None = None) -> float:
+    """Best selection score among the eligible rows of an ``eval.csv`` (-inf when none).
 
     The score is ``eta_pf_worst`` (falls counted in ``falls_all``); files written before those
-    columns existed score by ``eta_pf`` and ``falls``.
+    columns existed score by ``eta_pf`` and ``falls``, and rows without ``drift_mm_s`` pass
+    any drift limit of ``cfg``.
     """
+    cfg = cfg or {"eval": {}}
     with path.open(newline="") as f:
         etas = []
         for r in csv.DictReader(f):
             eta = r.get("eta_pf_worst") or r["eta_pf"]
             falls = r.get("falls_all") or r["falls"]
-            if int(falls) == 0 and math.isfinite(float(eta)):
+            drift = float(r.get("drift_mm_s") or 0.0)
+            if eligible(int(falls), drift, cfg) and math.isfinite(float(eta)):
                 etas.append(float(eta))
     return max(etas, default=-float("inf"))
 
@@ -409,7 +435,7 @@ class TrainingMonitor(BaseCallback):
         )
         if self.csv_path.exists():
             # Resumed run: the best file so far stays unless a later evaluation beats it.
-            self.best_eta = best_eta_in_csv(self.csv_path)
+            self.best_eta = best_eta_in_csv(self.csv_path, self.cfg)
         else:
             with self.csv_path.open("w", newline="") as f:
                 csv.writer(f).writerow(EVAL_CSV_COLUMNS)
@@ -429,12 +455,13 @@ class TrainingMonitor(BaseCallback):
         actor = actor_from_sac(self.model)
         seed = int(self.cfg["seed"])
         res = evaluate_eta(actor, self.cfg, seed=seed)
-        worst, falls_all = res["eta_pf"], res["falls"]
+        worst, falls_all, drift = res["eta_pf"], res["falls"], res["drift_mm_s"]
         sel_s = float(self.cfg["eval"].get("selection_seconds", self.cfg["eval"]["seconds"]))
         for cond in selection_conditions(self.cfg):
             r = evaluate_eta(actor, self.cfg, seed=seed, condition=cond, episodes=1, seconds=sel_s)
             worst, falls_all = min(worst, r["eta_pf"]), falls_all + r["falls"]
-        res["eta_pf_worst"], res["falls_all"] = worst, falls_all
+            drift = max(drift, r["drift_mm_s"])
+        res["eta_pf_worst"], res["falls_all"], res["drift_mm_s"] = worst, falls_all, drift
         self.last_eta = res["eta_pf"]
         level = getattr(self.training_env.envs[0].unwrapped, "curriculum", None)
         lv = level.level if level is not None else float("nan")
@@ -451,13 +478,15 @@ class TrainingMonitor(BaseCallback):
                     f"{lv:.2f}",
                     f"{worst:.3f}",
                     falls_all,
+                    f"{drift:.3f}",
                 ]
             )
         self.logger.record("eval/eta_pf", res["eta_pf"])
         self.logger.record("eval/tilt_robot_deg", res["tilt_robot_deg"])
         self.logger.record("eval/eta_pf_worst", worst)
+        self.logger.record("eval/drift_mm_s", drift)
         self.logger.record("curriculum/level", lv)
-        if worst > self.best_eta and falls_all == 0:
+        if worst > self.best_eta and eligible(falls_all, drift, self.cfg):
             self.best_eta = worst
             save_policy(actor, self.run_dir / "best_policy.pt", export_config(self.cfg))
         if self.bar is not None:

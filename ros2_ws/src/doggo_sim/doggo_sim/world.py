@@ -135,6 +135,7 @@ class DoggoWorld:
         self.leg_lower = [
             (names[f"{leg}_alpha_knee"], names[f"{leg}_beta_knee"]) for leg in contract.LEG_NAMES
         ]
+        self._foot_links = [a for a, _ in self.leg_lower]  #: the links whose ends are the feet
         L2 = self.cfg.robot.lower_link_m
         self.constraints = []
         # Constraint pivots are given in each link's centre-of-mass frame (mid-rod): the foot
@@ -369,6 +370,65 @@ class DoggoWorld:
         pos, orn = s[4], s[5]
         rot = np.array(self._p.getMatrixFromQuaternion(orn)).reshape(3, 3)
         return np.asarray(pos) + rot @ np.array([offset, 0.0, 0.0])
+
+    def stance_on_platform(self) -> tuple[float, float]:
+        """Mean of the four foot points in the platform's frame, x and y [m].
+
+        Where the robot stands on the platform, independent of how the trunk sways or the
+        platform tilts: its change over an episode is how far the robot walked.
+        """
+        p = self._p
+        ps = p.getLinkState(self.bench, self.platform_link)
+        inv_pos, inv_orn = p.invertTransform(ps[4], ps[5])
+        half = self.cfg.robot.lower_link_m / 2.0
+        xs, ys = 0.0, 0.0
+        for a in self._foot_links:
+            x, y, _ = p.multiplyTransforms(
+                inv_pos, inv_orn, tuple(self._foot_point(a, half)), (0, 0, 0, 1)
+            )[0]
+            xs += x
+            ys += y
+        n = len(self._foot_links)
+        return xs / n, ys / n
+
+    def foot_slip_speed(self) -> float:
+        """Sum over the four feet of their speed along the platform's surface [m/s].
+
+        The velocity of each foot sphere's lowest point relative to the platform point there,
+        with the component along the platform's normal removed: zero for feet that stay (or
+        roll) where they
+        stand, so it measures shuffling and sliding (a policy that does either walks off the
+        bench over tens of seconds), not the legs' extension that levels the trunk.
+        """
+        # Plain floats: numpy's per-call overhead on 3-vectors costs more than the physics here.
+        p, cid = pb, self._cid
+        half = self.cfg.robot.lower_link_m / 2.0
+        rad = self.cfg.robot.foot_radius_m
+        ps = p.getLinkState(
+            self.bench, self.platform_link, computeLinkVelocity=1, physicsClientId=cid
+        )
+        (ox, oy, oz), (vx, vy, vz), (wx, wy, wz) = ps[4], ps[6], ps[7]
+        m = p.getMatrixFromQuaternion(ps[5])
+        nx, ny, nz = m[2], m[5], m[8]  # the platform's z axis in the world
+        total = 0.0
+        for s in p.getLinkStates(
+            self.robot, self._foot_links, computeLinkVelocity=1, physicsClientId=cid
+        ):
+            (px, py, pz), r = s[4], p.getMatrixFromQuaternion(s[5])
+            ax, ay, az = half * r[0], half * r[3], half * r[6]  # link x axis * L2 / 2
+            # The foot sphere's lowest point (the contact): rolling on the sphere is not slip.
+            fx, fy, fz = px + ax - rad * nx, py + ay - rad * ny, pz + az - rad * nz
+            (lx, ly, lz), (qx, qy, qz) = s[6], s[7]
+            # foot velocity (link velocity + w x offset) minus the platform's velocity there
+            dx, dy, dz = fx - ox, fy - oy, fz - oz
+            rx = lx + qy * az - qz * ay - (vx + wy * dz - wz * dy)
+            ry = ly + qz * ax - qx * az - (vy + wz * dx - wx * dz)
+            rz = lz + qx * ay - qy * ax - (vz + wx * dy - wy * dx)
+            along = rx * nx + ry * ny + rz * nz
+            total += math.sqrt(
+                (rx - along * nx) ** 2 + (ry - along * ny) ** 2 + (rz - along * nz) ** 2
+            )
+        return total
 
     def feet_in_contact(self) -> int:
         """How many feet touch the platform."""

@@ -90,6 +90,55 @@ def test_tilt_weight_shapes_reward():
         e1.close()
 
 
+def test_slip_weight_charges_the_feet_slip_speed():
+    kw = dict(disturbance="sine", delta_deg_s=200.0, obs_noise=0, action_noise=0)
+    e0, e1 = DoggoBalanceEnv(**kw), DoggoBalanceEnv(slip_weight=3.0, **kw)
+    try:
+        e0.reset(seed=1)
+        e1.reset(seed=1)
+        charged = 0.0
+        rng = np.random.default_rng(0)
+        for _ in range(100):
+            a = 0.5 * rng.standard_normal(8)  # jerky commands make the feet slide
+            _, r0, *_ = e0.step(a)
+            _, r1, *_ = e1.step(a)
+            slip = e1.world.foot_slip_speed()
+            assert r1 == pytest.approx(r0 - 3.0 * slip, abs=1e-9)
+            charged += 3.0 * slip
+        assert charged > 1.0
+    finally:
+        e0.close()
+        e1.close()
+    with pytest.raises(ValueError, match="slip_weight"):
+        DoggoBalanceEnv(slip_weight=-1.0)
+
+
+def test_swing_weight_charges_the_legs_swing_from_the_stand_pose():
+    from doggo_policy.kinematics import motors_to_leg
+
+    kw = dict(disturbance="sine", obs_noise=0, action_noise=0)
+    e0, e1 = DoggoBalanceEnv(**kw), DoggoBalanceEnv(swing_weight=20.0, **kw)
+    nominal = contract.NOMINAL_POSITIONS
+    stand = [motors_to_leg(nominal[2 * i], nominal[2 * i + 1])[0] for i in range(4)]
+    # Each leg swung by turning both motors the same way (theta moves, gamma stays).
+    a = np.tile([0.3, 0.3], 4)
+    try:
+        e0.reset(seed=1)
+        e1.reset(seed=1)
+        for _ in range(50):
+            _, r0, *_ = e0.step(a)
+            _, r1, *_ = e1.step(a)
+        q = e1.world.joint_states()[0]
+        swing = [motors_to_leg(q[2 * i], q[2 * i + 1])[0] - stand[i] for i in range(4)]
+        assert r1 == pytest.approx(r0 - 20.0 * sum(t * t for t in swing), abs=1e-9)
+        assert min(abs(t) for t in swing) > 0.05, swing
+    finally:
+        e0.close()
+        e1.close()
+    with pytest.raises(ValueError, match="swing_weight"):
+        DoggoBalanceEnv(swing_weight=float("nan"))
+
+
 def test_bad_settings_raise_clear_errors():
     with pytest.raises(ValueError, match="unknown disturbance"):
         DoggoBalanceEnv(disturbance="earthquake")

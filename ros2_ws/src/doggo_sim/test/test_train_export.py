@@ -10,8 +10,10 @@ import yaml
 from doggo_policy import contract
 from doggo_policy.policy_file import PolicyFileError, load_policy
 from doggo_sim.train import (
+    EVAL_CSV_COLUMNS,
     actor_from_sac,
     best_eta_in_csv,
+    env_nominal,
     evaluate_eta,
     load_config,
     main,
@@ -184,6 +186,39 @@ def test_best_eta_in_csv_reads_files_without_selection_columns(tmp_path):
         "100,2.0,70.0,5.0,1.0,1,0.5\n"
     )
     assert best_eta_in_csv(path) == pytest.approx(50.0)
+
+
+def test_drift_limit_makes_rows_ineligible(tmp_path):
+    path = tmp_path / "eval.csv"
+    path.write_text(
+        ",".join(EVAL_CSV_COLUMNS) + "\n"
+        "0,1.0,80.0,5.0,1.0,0,0.5,78.0,0,0.4\n"
+        "1500,2.0,90.0,5.0,1.0,0,0.5,88.0,0,3.5\n"
+    )
+    assert best_eta_in_csv(path) == pytest.approx(88.0)
+    assert best_eta_in_csv(path, {"eval": {"max_drift_mm_s": 1.0}}) == pytest.approx(78.0)
+    assert best_eta_in_csv(path, {"eval": {"max_drift_mm_s": 0.1}}) == -float("inf")
+
+
+class _Jerky(torch.nn.Module):
+    """Stand pose plus large random joint targets: the feet slide and the trunk wanders."""
+
+    def __init__(self, amplitude: float) -> None:
+        super().__init__()
+        self.amplitude = amplitude
+        self.nominal = torch.tensor(env_nominal(), dtype=torch.float32)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.nominal + self.amplitude * torch.randn(obs.shape[0], 8)
+
+
+def test_evaluation_measures_the_trunk_drift():
+    torch.manual_seed(0)
+    cfg = load_config(None, {"eval": {"episodes": 1, "seconds": 3.0}})
+    held = evaluate_eta(_Jerky(0.0), cfg, seed=0)
+    jerky = evaluate_eta(_Jerky(0.4), cfg, seed=0)
+    assert held["drift_mm_s"] < 1.0, held
+    assert jerky["drift_mm_s"] > 3.0 * max(held["drift_mm_s"], 0.3), (held, jerky)
 
 
 @pytest.mark.parametrize("bad", [[[100.0]], [[100.0, 190.0]], [["x", 90.0]], [[-5.0, 90.0]]])

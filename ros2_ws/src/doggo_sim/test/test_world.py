@@ -95,6 +95,69 @@ def test_robot_feels_platform_motion(world):
     assert np.mean(tr) > np.mean(tb) > 0.05
 
 
+def _feet_world_speed(world: DoggoWorld) -> float:
+    """Sum of the feet's speeds in the world frame (what the slip measure subtracts from)."""
+    p, total = world.bullet, 0.0
+    half = np.array([world.cfg.robot.lower_link_m / 2.0, 0.0, 0.0])
+    for a, _ in world.leg_lower:
+        s = p.getLinkState(world.robot, a, computeLinkVelocity=1, computeForwardKinematics=1)
+        rot = np.array(p.getMatrixFromQuaternion(s[5])).reshape(3, 3)
+        total += float(np.linalg.norm(np.asarray(s[6]) + np.cross(s[7], rot @ half)))
+    return total
+
+
+def test_foot_slip_is_motion_along_the_platform_not_with_it(world):
+    """Feet standing on the moving platform barely slip although they move with it; a trunk
+    shoved sideways drags all four feet along the surface at about its own speed."""
+    world.reset(make_profile(mode="sine", delta_deg_s=200, epsilon_deg=90))
+    for _ in range(50):
+        world.step(NOMINAL)
+    slip, carried = [], []
+    for _ in range(300):
+        world.step(NOMINAL)
+        slip.append(world.foot_slip_speed())
+        carried.append(_feet_world_speed(world))
+    assert np.median(carried) > 0.05, "the platform carries the feet"
+    assert np.median(slip) < 0.5 * np.median(carried), (np.median(slip), np.median(carried))
+    world.reset(make_profile(mode="off"))
+    for _ in range(100):
+        world.step(NOMINAL)
+    still = world.foot_slip_speed()
+    p = world.bullet
+    # Shove every link of the robot sideways at 0.3 m/s (one rigid-body velocity).
+    p.resetBaseVelocity(world.robot, (0.0, 0.3, 0.0), (0.0, 0.0, 0.0))
+    for j in range(p.getNumJoints(world.robot)):
+        p.resetJointState(world.robot, j, p.getJointState(world.robot, j)[0], 0.0)
+    shoved = world.foot_slip_speed()
+    assert still < 0.02, still
+    assert shoved == pytest.approx(4 * 0.3, rel=0.05)
+
+
+def test_stance_on_platform_follows_the_feet_not_the_trunk(world):
+    """The held robot rocks on the tilting platform (its trunk sways by centimetres) but its
+    feet stay put; a robot slid across the platform moves its stance by that distance."""
+    world.reset(make_profile(mode="sine", delta_deg_s=200, epsilon_deg=90))
+    for _ in range(50):
+        world.step(NOMINAL)
+    s0, t0 = world.stance_on_platform(), world.trunk_pose()[0]
+    stance_move = trunk_move = 0.0
+    for _ in range(300):
+        world.step(NOMINAL)
+        s, t = world.stance_on_platform(), world.trunk_pose()[0]
+        stance_move = max(stance_move, math.hypot(s[0] - s0[0], s[1] - s0[1]))
+        trunk_move = max(trunk_move, math.hypot(t[0] - t0[0], t[1] - t0[1]))
+    assert trunk_move > 0.01, trunk_move
+    assert stance_move < 0.25 * trunk_move, (stance_move, trunk_move)
+    world.reset(make_profile(mode="off"))
+    for _ in range(50):
+        world.step(NOMINAL)
+    (x0, y0), p = world.stance_on_platform(), world.bullet
+    pos, orn = p.getBasePositionAndOrientation(world.robot)
+    p.resetBasePositionAndOrientation(world.robot, (pos[0] + 0.05, pos[1], pos[2]), orn)
+    x1, y1 = world.stance_on_platform()
+    assert math.hypot(x1 - x0 - 0.05, y1 - y0) < 1e-3
+
+
 def test_torques_respect_current_limit():
     w = DoggoWorld(SimConfig())
     try:
