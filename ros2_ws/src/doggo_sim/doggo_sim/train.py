@@ -86,6 +86,9 @@ DEFAULTS: dict[str, Any] = {
         #: eta_PF over all of them (one episode of ``selection_seconds`` each).
         "selection_conditions": [],
         "selection_seconds": 10.0,
+        #: Observation delays [control periods] at which the training condition is also
+        #: evaluated (one episode of ``selection_seconds`` each) for the worst case.
+        "selection_latency_steps": [],
         #: Observation delay [control periods] of every evaluation (the rig has 2-3; 0 = none).
         "latency_steps": 0,
         #: An evaluation whose trunk drifted faster than this [mm/s] in any of its episodes
@@ -148,6 +151,7 @@ def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> d
         cfg = deep_update(cfg, data)
     cfg = deep_update(cfg, overrides or {})
     selection_conditions(cfg)  # a bad list fails here, not after the warm start
+    selection_latencies(cfg)
     return cfg
 
 
@@ -278,6 +282,7 @@ def evaluate_eta(
     condition: tuple[float, float] | None = None,
     episodes: int | None = None,
     seconds: float | None = None,
+    latency_steps: int | None = None,
 ) -> dict[str, float]:
     """Deterministic episodes: eta_PF [%], mean tilts [deg], falls and drift.
 
@@ -285,8 +290,9 @@ def evaluate_eta(
     (:meth:`DoggoWorld.stance_on_platform`) per second of episode, over the episodes (a policy
     that shuffles its feet walks off the bench in minutes while its eta_PF over 10 s looks fine).
 
-    At the training condition with ``cfg['eval']``'s episodes and length unless ``condition``
-    (delta [deg/s], epsilon [deg]), ``episodes`` or ``seconds`` say otherwise.
+    At the training condition with ``cfg['eval']``'s episodes, length and observation delay
+    unless ``condition`` (delta [deg/s], epsilon [deg]), ``episodes``, ``seconds`` or
+    ``latency_steps`` say otherwise.
     """
     ev = cfg["eval"]
     delta, epsilon = condition or (cfg["env"]["delta_deg_s"], cfg["env"]["epsilon_deg"])
@@ -299,7 +305,9 @@ def evaluate_eta(
         episode_seconds=seconds,
         obs_noise=cfg["env"]["obs_noise"],
         action_noise=cfg["env"]["action_noise"],
-        obs_latency_steps=int(ev.get("latency_steps", 0)),
+        obs_latency_steps=int(ev.get("latency_steps", 0))
+        if latency_steps is None
+        else latency_steps,
     )
     sum_pf = sum_robot = 0.0
     falls = steps = 0
@@ -409,6 +417,21 @@ def selection_conditions(cfg: dict[str, Any]) -> list[tuple[float, float]]:
     return out
 
 
+def selection_latencies(cfg: dict[str, Any]) -> list[int]:
+    """``eval.selection_latency_steps`` as observation delays [control periods], checked."""
+    out = []
+    for item in cfg["eval"].get("selection_latency_steps") or []:
+        if isinstance(item, bool) or not isinstance(item, int):
+            raise ValueError(f"eval.selection_latency_steps: expected integers, got {item!r}")
+        if not 0 <= item <= DoggoBalanceEnv.MAX_LATENCY_STEPS:
+            raise ValueError(
+                f"eval.selection_latency_steps: {item} outside [0, "
+                f"{DoggoBalanceEnv.MAX_LATENCY_STEPS}]"
+            )
+        out.append(item)
+    return out
+
+
 class TrainingMonitor(BaseCallback):
     """Progress bar, periodic deterministic eta_PF evaluation to CSV, checkpoints."""
 
@@ -459,6 +482,12 @@ class TrainingMonitor(BaseCallback):
         sel_s = float(self.cfg["eval"].get("selection_seconds", self.cfg["eval"]["seconds"]))
         for cond in selection_conditions(self.cfg):
             r = evaluate_eta(actor, self.cfg, seed=seed, condition=cond, episodes=1, seconds=sel_s)
+            worst, falls_all = min(worst, r["eta_pf"]), falls_all + r["falls"]
+            drift = max(drift, r["drift_mm_s"])
+        for lat in selection_latencies(self.cfg):
+            r = evaluate_eta(
+                actor, self.cfg, seed=seed, episodes=1, seconds=sel_s, latency_steps=lat
+            )
             worst, falls_all = min(worst, r["eta_pf"]), falls_all + r["falls"]
             drift = max(drift, r["drift_mm_s"])
         res["eta_pf_worst"], res["falls_all"], res["drift_mm_s"] = worst, falls_all, drift

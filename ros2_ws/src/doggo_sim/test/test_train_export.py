@@ -156,6 +156,7 @@ def test_selection_conditions_score_the_worst_condition(tmp_path):
     cfg_path = _tiny_overrides(tmp_path)
     cfg = yaml.safe_load(cfg_path.read_text())
     cfg["eval"]["selection_conditions"] = [[50.0, 45.0], [200.0, 120.0]]
+    cfg["eval"]["selection_latency_steps"] = [3]
     cfg["eval"]["selection_seconds"] = 0.5
     cfg_path.write_text(yaml.safe_dump(cfg))
     assert main(["--config", str(cfg_path), "--run-dir", str(run), "--quiet"]) == 0
@@ -173,6 +174,7 @@ def test_selection_conditions_score_the_worst_condition(tmp_path):
     etas = [float(rows[-1]["eta_pf"])]
     for cond in resolved["eval"]["selection_conditions"]:
         etas.append(evaluate_eta(final, resolved, seed, tuple(cond), 1, 0.5)["eta_pf"])
+    etas.append(evaluate_eta(final, resolved, seed, None, 1, 0.5, latency_steps=3)["eta_pf"])
     assert float(rows[-1]["eta_pf_worst"]) == pytest.approx(min(etas), abs=2e-3)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["best_eta_pf"] == pytest.approx(best_eta_in_csv(run / "eval.csv"), abs=2e-3)
@@ -219,6 +221,46 @@ def test_evaluation_measures_the_trunk_drift():
     jerky = evaluate_eta(_Jerky(0.4), cfg, seed=0)
     assert held["drift_mm_s"] < 1.0, held
     assert jerky["drift_mm_s"] > 3.0 * max(held["drift_mm_s"], 0.3), (held, jerky)
+
+
+def test_selection_latencies_enter_every_worst_case(tmp_path, monkeypatch):
+    """Each periodic evaluation also runs the training condition at each listed delay, and the
+    CSV's worst case is the minimum over exactly the episodes of that evaluation (the real
+    evaluation runs; the wrapper only records what it returned)."""
+    import csv
+
+    from doggo_sim import train as train_mod
+
+    real = train_mod.evaluate_eta
+    calls: list[tuple[int | None, float]] = []
+
+    def recording(*args, **kwargs):
+        res = real(*args, **kwargs)
+        calls.append((kwargs.get("latency_steps"), res["eta_pf"]))
+        return res
+
+    monkeypatch.setattr(train_mod, "evaluate_eta", recording)
+    cfg_path = _tiny_overrides(tmp_path)
+    cfg = yaml.safe_load(cfg_path.read_text())
+    cfg["eval"]["selection_latency_steps"] = [2, 5]
+    cfg["eval"]["selection_seconds"] = 0.5
+    cfg_path.write_text(yaml.safe_dump(cfg))
+    assert main(["--config", str(cfg_path), "--run-dir", str(tmp_path / "run"), "--quiet"]) == 0
+    with (tmp_path / "run" / "eval.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(calls) == 3 * len(rows)
+    for i, row in enumerate(rows):
+        group = calls[3 * i : 3 * i + 3]
+        assert [lat for lat, _ in group] == [None, 2, 5]
+        assert float(row["eta_pf_worst"]) == pytest.approx(min(e for _, e in group), abs=2e-3)
+
+
+@pytest.mark.parametrize("bad", [[-1], [8], ["2"], [True], [1.5]])
+def test_bad_selection_latencies_refused(tmp_path, bad):
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump({"eval": {"selection_latency_steps": bad}}))
+    with pytest.raises(ValueError, match="selection_latency_steps"):
+        load_config(path)
 
 
 @pytest.mark.parametrize("bad", [[[100.0]], [[100.0, 190.0]], [["x", 90.0]], [[-5.0, 90.0]]])
