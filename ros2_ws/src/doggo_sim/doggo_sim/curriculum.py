@@ -90,3 +90,7 @@ class RandomizationConfig:
     motor_strength: tuple[float, float] = (0.8, 1.1)
     latency_steps: tuple[int, int] = (0, 2)  #: observation delay in control periods
     imu_mount_error_deg: float = 2.0  #: max roll / pitch error of the IMU mount
+    #: Factors on the observed joint velocities and torques (Fig. 10's e_v, e_t: a wrong
+    #: encoder scale or torque constant), log-uniform; drawn only where lo < hi.
+    velocity_scale: tuple[float, float] = (1.0, 1.0)
+    torque_scale: tuple[float, float] = (1.0, 1.0)

@@ -145,6 +145,10 @@ class DoggoBalanceEnv(gym.Env):
                 f"randomization latency_steps must satisfy 0 <= lo <= hi <= "
                 f"{self.MAX_LATENCY_STEPS}, got {self.randomization.latency_steps}"
             )
+        for name in ("velocity_scale", "torque_scale"):
+            lo, hi = getattr(self.randomization, name)
+            if not 0.0 < lo <= hi:
+                raise ValueError(f"randomization {name} must satisfy 0 < lo <= hi, got {(lo, hi)}")
         self.trunk_mass_kg = trunk_mass_kg
         self.velocity_scale = velocity_scale
         self.torque_scale = torque_scale
@@ -162,6 +166,7 @@ class DoggoBalanceEnv(gym.Env):
         self._step = 0
         self._latency = 0
         self._mount = (0.0, 0.0, 0.0, 1.0)
+        self._scales = (1.0, 1.0)  #: this episode's randomised velocity and torque factors
         #: This episode's trunk mass, friction, motor strength, IMU mount roll / pitch error.
         self._hidden: tuple[float, ...] = self._nominal_hidden()
         self._pose = self.world.trunk_pose()  #: trunk pose after the last step
@@ -179,7 +184,12 @@ class DoggoBalanceEnv(gym.Env):
         q, dq, tau = self.world.joint_states()
         if self._mount != (0.0, 0.0, 0.0, 1.0):
             quat = multiply(quat, self._mount)
-        obs = observation_vector(q, dq * self.velocity_scale, tau * self.torque_scale, quat)
+        obs = observation_vector(
+            q,
+            dq * (self.velocity_scale * self._scales[0]),
+            tau * (self.torque_scale * self._scales[1]),
+            quat,
+        )
         if self.obs_noise > 0:
             obs = obs * (1.0 + self.obs_noise * self._rng.standard_normal(obs.shape))
             obs[contract.OBS_QUATERNION] = normalize(obs[contract.OBS_QUATERNION])
@@ -189,6 +199,15 @@ class DoggoBalanceEnv(gym.Env):
         self._obs_queue.append(self._measure(quat))
         idx = max(0, len(self._obs_queue) - 1 - self._latency)
         return self._obs_queue[idx].astype(np.float32)
+
+    def _log_uniform(self, bounds: tuple[float, float]) -> float:
+        """A factor drawn log-uniformly from ``bounds``; no draw (and lo) where lo == hi."""
+        lo, hi = bounds
+        if not 0.0 < lo <= hi:
+            raise ValueError(f"randomisation scale range must satisfy 0 < lo <= hi, got {bounds}")
+        if lo == hi:
+            return float(lo)
+        return float(math.exp(self._rng.uniform(math.log(lo), math.log(hi))))
 
     def _nominal_hidden(self) -> tuple[float, ...]:
         """Episode parameters without randomisation: (mass, friction, strength, roll, pitch)."""
@@ -264,6 +283,7 @@ class DoggoBalanceEnv(gym.Env):
             roll, pitch = float(self._rng.uniform(-err, err)), float(self._rng.uniform(-err, err))
             self._mount = from_rpy(roll, pitch, 0.0)
             self._hidden = (mass, friction, strength, roll, pitch)
+            self._scales = (self._log_uniform(r.velocity_scale), self._log_uniform(r.torque_scale))
         else:
             self._latency = self.obs_latency_steps
             if self.trunk_mass_kg is not None:

@@ -94,6 +94,8 @@ DEFAULTS: dict[str, Any] = {
         #: An evaluation whose trunk drifted faster than this [mm/s] in any of its episodes
         #: cannot become best_policy.pt (None: no limit).
         "max_drift_mm_s": None,
+        #: Also export every evaluated actor as policies/step_NNNNNNN.pt (about 330 kB each).
+        "keep_policies": False,
     },
     # Optional warm start (off by default): transitions of a baseline controller put into the
     # replay buffer before SAC starts, and behaviour-cloning steps of the actor on them.
@@ -515,6 +517,10 @@ class TrainingMonitor(BaseCallback):
         self.logger.record("eval/eta_pf_worst", worst)
         self.logger.record("eval/drift_mm_s", drift)
         self.logger.record("curriculum/level", lv)
+        if self.cfg["eval"].get("keep_policies"):
+            keep = self.run_dir / "policies" / f"step_{self.num_timesteps:07d}.pt"
+            keep.parent.mkdir(exist_ok=True)
+            save_policy(actor, keep, export_config(self.cfg))
         if worst > self.best_eta and eligible(falls_all, drift, self.cfg):
             self.best_eta = worst
             save_policy(actor, self.run_dir / "best_policy.pt", export_config(self.cfg))

@@ -245,6 +245,39 @@ def test_domain_randomisation_changes_world():
         env.close()
 
 
+def test_randomised_sensor_scales_multiply_the_observed_velocities_and_torques():
+    """Per-episode e_v / e_t factors: the same world state observed through the drawn factors;
+    a degenerate range draws nothing, so older configs keep their random streams."""
+    base = dict(enabled=True, latency_steps=(0, 0), imu_mount_error_deg=0.0)
+    kw = dict(disturbance="off", obs_noise=0.0, action_noise=0.0, episode_seconds=0.5)
+    plain = DoggoBalanceEnv(randomization=RandomizationConfig(**base), **kw)
+    scaled = DoggoBalanceEnv(
+        randomization=RandomizationConfig(
+            **base, velocity_scale=(0.5, 2.0), torque_scale=(0.5, 2.0)
+        ),
+        **kw,
+    )
+    try:
+        factors = []
+        for seed in range(4):
+            o_plain, _ = plain.reset(seed=seed)
+            o_scaled, _ = scaled.reset(seed=seed)
+            # The draws come after every other one: the worlds are the same.
+            assert np.allclose(o_plain[contract.OBS_POSITION], o_scaled[contract.OBS_POSITION])
+            ev, et = scaled._scales
+            assert 0.5 <= ev <= 2.0 and 0.5 <= et <= 2.0
+            tau_p, tau_s = o_plain[contract.OBS_EFFORT], o_scaled[contract.OBS_EFFORT]
+            assert np.allclose(tau_s, et * tau_p, rtol=1e-5, atol=1e-6)
+            factors.append((ev, et))
+        assert len(set(factors)) == 4
+        assert plain._scales == (1.0, 1.0)
+    finally:
+        plain.close()
+        scaled.close()
+    with pytest.raises(ValueError, match="torque_scale"):
+        DoggoBalanceEnv(randomization=RandomizationConfig(enabled=True, torque_scale=(0.0, 2.0)))
+
+
 def test_rgb_render():
     env = DoggoBalanceEnv(render_mode="rgb_array", episode_seconds=0.1)
     try:

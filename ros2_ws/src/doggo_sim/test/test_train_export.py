@@ -244,11 +244,19 @@ def test_selection_latencies_enter_every_worst_case(tmp_path, monkeypatch):
     cfg = yaml.safe_load(cfg_path.read_text())
     cfg["eval"]["selection_latency_steps"] = [2, 5]
     cfg["eval"]["selection_seconds"] = 0.5
+    cfg["eval"]["keep_policies"] = True
     cfg_path.write_text(yaml.safe_dump(cfg))
-    assert main(["--config", str(cfg_path), "--run-dir", str(tmp_path / "run"), "--quiet"]) == 0
-    with (tmp_path / "run" / "eval.csv").open(newline="") as f:
+    run = tmp_path / "run"
+    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--quiet"]) == 0
+    with (run / "eval.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(calls) == 3 * len(rows)
+    # keep_policies: one file per evaluation (the last two rows share the final step).
+    kept = sorted(p.name for p in (run / "policies").iterdir())
+    assert kept == sorted({f"step_{int(r['steps']):07d}.pt" for r in rows})
+    final = load_policy(run / "policies" / kept[-1]).module
+    obs = torch.randn(16, contract.OBSERVATION_SIZE)
+    assert torch.equal(final(obs), load_policy(run / "policy.pt").module(obs))
     for i, row in enumerate(rows):
         group = calls[3 * i : 3 * i + 3]
         assert [lat for lat, _ in group] == [None, 2, 5]
