@@ -1,7 +1,7 @@
 # Default SAC training config of the bundled policy (see README "Training" and
 # ros2_ws/src/doggo_policy/policies/TRAINING.md).
 seed: 0
-total_steps: 20000
+total_steps: 45000
 env:
   delta_deg_s: 100.0
   epsilon_deg: 90.0
@@ -13,6 +13,10 @@ env:
   tilt_weight: 10.0
   action_rate_weight: 0.1
   drift_weight: 2.0
+  # Leg swing off the stand pose (rad^2, summed over the legs): levelling needs only the legs'
+  # lengths; without this term SAC's policies swing them, shuffle their feet and walk off the
+  # bench in about two minutes (4 mm/s; TRAINING.md).
+  swing_weight: 20.0
   max_drift_m: 0.3
   curriculum: true
 sac:
@@ -26,10 +30,17 @@ sac:
   ent_coef: auto_0.005
   net_arch: [256, 256]
 # Domain randomisation for the real robot: trunk mass 2.6-3.6 kg, foot friction 0.6-1.1,
-# motor strength 0.8-1.1, observation latency 0-3 control periods, IMU mount error +-2 deg.
+# motor strength 0.8-1.1, observation latency 0-3 control periods, IMU mount error +-0.5 deg
+# (the residual after `python -m doggo_hw.level_imu`; +-2 deg, an unlevelled chip, is an offset
+# no policy can see, and with it SAC's updates only lowered eta_PF).
 randomization:
   enabled: true
   latency_steps: [0, 3]
+  imu_mount_error_deg: 0.5
+  # Observed joint velocity and torque factors 0.5-2 (Fig. 10's e_v, e_t: a wrong encoder scale
+  # or torque constant); without them SAC's file scored 8.9 % with the torques doubled.
+  velocity_scale: [0.5, 2.0]
+  torque_scale: [0.5, 2.0]
 # Amplitude 0.3-1.0 x of the calibrated stroke and epsilon within +-50 deg of 90 deg (40-140 deg,
 # so the demonstrations cover the 45 and 120 deg conditions of Table 1); delta stays at 100 deg/s.
 curriculum:
@@ -46,6 +57,9 @@ eval:
   seconds: 10.0
   selection_conditions: [[50.0, 45.0], [200.0, 45.0], [200.0, 120.0], [200.0, 90.0]]
   selection_seconds: 10.0
+  # Rows whose robot walked faster than 3 mm/s on the platform in any episode are not eligible.
+  max_drift_mm_s: 3.0
+  keep_policies: true
 demonstrations:
   controller: level
   steps: 20000
