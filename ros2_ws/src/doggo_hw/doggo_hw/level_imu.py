@@ -70,8 +70,9 @@ def level(
     """Record still samples and return (new mount_rpy, removed roll / pitch error) [rad]."""
     rec = record(driver, duration_s, rate_hz, sleep)
     n = len(rec.accel)
-    windows = still_windows(rec, window_s=min(0.5, duration_s / 2.0))
-    w = max(2, int(min(0.5, duration_s / 2.0) * rate_hz))
+    window_s = min(0.5, duration_s / 2.0)
+    windows = still_windows(rec, window_s=window_s)
+    w = max(2, int(window_s * rec.rate_hz))  # still_windows' window length in samples
     if len(windows) < max(1, n // w):
         raise CalibrationError(
             f"the IMU moved: {len(windows)} of {n // w} windows were still; keep the robot and "

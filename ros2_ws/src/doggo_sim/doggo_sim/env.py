@@ -180,8 +180,12 @@ class DoggoBalanceEnv(gym.Env):
         self._fell = False
 
     # ----------------------------------------------------------------------------------------
-    def _measure(self, quat: tuple[float, float, float, float]) -> np.ndarray:
-        q, dq, tau = self.world.joint_states()
+    def _measure(
+        self,
+        quat: tuple[float, float, float, float],
+        joints: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        q, dq, tau = joints if joints is not None else self.world.joint_states()
         if self._mount != (0.0, 0.0, 0.0, 1.0):
             quat = multiply(quat, self._mount)
         obs = observation_vector(
@@ -195,16 +199,20 @@ class DoggoBalanceEnv(gym.Env):
             obs[contract.OBS_QUATERNION] = normalize(obs[contract.OBS_QUATERNION])
         return obs.astype(np.float32)
 
-    def _observe(self, quat: tuple[float, float, float, float]) -> np.ndarray:
-        self._obs_queue.append(self._measure(quat))
+    def _observe(
+        self,
+        quat: tuple[float, float, float, float],
+        joints: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """Measure (``joints``: this period's joint states, if already read) and delay."""
+        self._obs_queue.append(self._measure(quat, joints))
         idx = max(0, len(self._obs_queue) - 1 - self._latency)
         return self._obs_queue[idx].astype(np.float32)
 
     def _log_uniform(self, bounds: tuple[float, float]) -> float:
-        """A factor drawn log-uniformly from ``bounds``; no draw (and lo) where lo == hi."""
+        """A factor drawn log-uniformly from ``bounds`` (checked in ``__init__``); no draw
+        (and ``lo``) where lo == hi."""
         lo, hi = bounds
-        if not 0.0 < lo <= hi:
-            raise ValueError(f"randomisation scale range must satisfy 0 < lo <= hi, got {bounds}")
         if lo == hi:
             return float(lo)
         return float(math.exp(self._rng.uniform(math.log(lo), math.log(hi))))
@@ -341,8 +349,9 @@ class DoggoBalanceEnv(gym.Env):
             reward -= self.drift_weight * math.hypot(pos1[0], pos1[1])
         if self.slip_weight:
             reward -= self.slip_weight * self.world.foot_slip_speed()
+        joints = self.world.joint_states()  # read once: the swing term and the observation
         if self.swing_weight:
-            swing = leg_swing(self.world.joint_states()[0])
+            swing = leg_swing(joints[0])
             reward -= self.swing_weight * sum(
                 (t - t0) ** 2 for t, t0 in zip(swing, _NOMINAL_SWING, strict=True)
             )
@@ -355,7 +364,7 @@ class DoggoBalanceEnv(gym.Env):
         self._terminated = terminated
         self._fell = fell
         truncated = self._step >= self.episode_steps
-        obs = self._observe(quat1)
+        obs = self._observe(quat1, joints)
         info = self._info(tilt, tilt_bench)
         info["fell"] = fell
         info["off_platform"] = off_platform

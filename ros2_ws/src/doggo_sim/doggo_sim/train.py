@@ -482,14 +482,10 @@ class TrainingMonitor(BaseCallback):
         res = evaluate_eta(actor, self.cfg, seed=seed)
         worst, falls_all, drift = res["eta_pf"], res["falls"], res["drift_mm_s"]
         sel_s = float(self.cfg["eval"].get("selection_seconds", self.cfg["eval"]["seconds"]))
-        for cond in selection_conditions(self.cfg):
-            r = evaluate_eta(actor, self.cfg, seed=seed, condition=cond, episodes=1, seconds=sel_s)
-            worst, falls_all = min(worst, r["eta_pf"]), falls_all + r["falls"]
-            drift = max(drift, r["drift_mm_s"])
-        for lat in selection_latencies(self.cfg):
-            r = evaluate_eta(
-                actor, self.cfg, seed=seed, episodes=1, seconds=sel_s, latency_steps=lat
-            )
+        extra = [{"condition": c} for c in selection_conditions(self.cfg)]
+        extra += [{"latency_steps": lat} for lat in selection_latencies(self.cfg)]
+        for kw in extra:
+            r = evaluate_eta(actor, self.cfg, seed=seed, episodes=1, seconds=sel_s, **kw)
             worst, falls_all = min(worst, r["eta_pf"]), falls_all + r["falls"]
             drift = max(drift, r["drift_mm_s"])
         res["eta_pf_worst"], res["falls_all"], res["drift_mm_s"] = worst, falls_all, drift

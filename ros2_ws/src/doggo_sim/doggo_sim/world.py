@@ -394,11 +394,12 @@ class DoggoWorld:
     def foot_slip_speed(self) -> float:
         """Sum over the four feet of their speed along the platform's surface [m/s].
 
-        The velocity of each foot sphere's lowest point relative to the platform point there,
-        with the component along the platform's normal removed: zero for feet that stay (or
-        roll) where they
-        stand, so it measures shuffling and sliding (a policy that does either walks off the
-        bench over tens of seconds), not the legs' extension that levels the trunk.
+        The velocity of each foot sphere's centre relative to the platform point beneath it
+        (at the sphere's lowest point), with the component along the platform's normal
+        removed: zero for feet that stay where they stand, so it measures shuffling and
+        sliding (a policy that does either walks off the bench over tens of seconds), not the
+        legs' extension that levels the trunk.  A foot rolling on its sphere counts too (its
+        centre moves along the surface).
         """
         # Plain floats: numpy's per-call overhead on 3-vectors costs more than the physics here.
         p, cid = pb, self._cid
@@ -416,10 +417,10 @@ class DoggoWorld:
         ):
             (px, py, pz), r = s[4], p.getMatrixFromQuaternion(s[5])
             ax, ay, az = half * r[0], half * r[3], half * r[6]  # link x axis * L2 / 2
-            # The foot sphere's lowest point (the contact): rolling on the sphere is not slip.
+            # The foot sphere's lowest point, where the platform's velocity is taken.
             fx, fy, fz = px + ax - rad * nx, py + ay - rad * ny, pz + az - rad * nz
             (lx, ly, lz), (qx, qy, qz) = s[6], s[7]
-            # foot velocity (link velocity + w x offset) minus the platform's velocity there
+            # sphere centre's velocity (link velocity + w x offset) minus the platform's there
             dx, dy, dz = fx - ox, fy - oy, fz - oz
             rx = lx + qy * az - qz * ay - (vx + wy * dz - wz * dy)
             ry = ly + qz * ax - qx * az - (vy + wz * dx - wx * dz)
