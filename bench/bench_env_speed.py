@@ -26,8 +26,8 @@ import numpy as np
 
 
 def doggo_rate(steps: int, physics_substeps: int | None = None) -> float:
-    from doggo_sim.env import DoggoBalanceEnv
-    from doggo_sim.world import SimConfig
+    from doggo_sim.learning.env import DoggoBalanceEnv
+    from doggo_sim.physics.world import SimConfig
 
     cfg = SimConfig() if physics_substeps is None else SimConfig(physics_substeps=physics_substeps)
     env = DoggoBalanceEnv(episode_seconds=steps / 100.0 + 1, sim_config=cfg)

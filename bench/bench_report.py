@@ -15,8 +15,8 @@ import argparse
 import os
 import time
 
-from doggo_sim.evaluate import GROUPS, RunSpec, parse_conditions, run_specs
-from doggo_sim.ref19 import load_or_train
+from doggo_sim.experiments.evaluate import GROUPS, RunSpec, parse_conditions, run_specs
+from doggo_sim.experiments.posture_q import load_or_train
 
 FULL_RUNS = 18 * len(GROUPS)
 FULL_SECONDS = 30.0

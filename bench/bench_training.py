@@ -17,7 +17,7 @@ from tempfile import mkdtemp
 
 import torch
 
-from doggo_sim.train import DEFAULT_CONFIG_PATH, evaluate_eta, load_config, train
+from doggo_sim.learning.train import DEFAULT_CONFIG_PATH, evaluate_eta, load_config, train
 
 TARGET = 70.5
 
@@ -31,7 +31,7 @@ def ours(budget_s: float, eval_every: int, run_dir: Path) -> list[tuple[float, i
     cfg = load_config(DEFAULT_CONFIG_PATH, {"eval": {"every_steps": eval_every}})
     # Enough steps that the budget, not the step count, ends the run.
     cfg["total_steps"] = 10_000_000
-    import doggo_sim.train as tr
+    import doggo_sim.learning.train as tr
 
     start = time.time()
     rows: list[tuple[float, int, float]] = []
@@ -59,8 +59,8 @@ def stock(budget_s: float, eval_every: int) -> tuple[list[tuple[float, int, floa
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from doggo_sim.env import DoggoBalanceEnv
-    from doggo_sim.train import actor_from_sac
+    from doggo_sim.learning.env import DoggoBalanceEnv
+    from doggo_sim.learning.train import actor_from_sac
 
     env = DoggoBalanceEnv(curriculum=True, obs_noise=0.05, action_noise=0.05)
     model = SAC(

@@ -58,7 +58,7 @@ def main() -> None:
         f"calibrated amplitude {amp * 1000:.3f} mm (profiles.DEFAULT_AMPLITUDE_M = "
         f"{DEFAULT_AMPLITUDE_M * 1000:.3f} mm)"
     )
-    from doggo_sim.evaluate import PAPER_CONDITIONS, evaluate
+    from doggo_sim.experiments.evaluate import PAPER_CONDITIONS, evaluate
 
     sim = {
         (r.delta_deg_s, r.epsilon_deg): r.mean_tilt_deg

@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from bench_driver.profiles import make_profile
-from doggo_sim.conditions import NAMED_CONDITIONS, PAPER_TABLE4, Condition
+from doggo_sim.experiments.conditions import NAMED_CONDITIONS, PAPER_TABLE4, Condition
 
 
 def tilt_stats(delta: float, eps: float, amp: float, samples: int = 4000) -> tuple[float, ...]:
@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=40.0, help="sim PF run length [s]")
     args = ap.parse_args(argv)
-    from doggo_sim.evaluate import evaluate
+    from doggo_sim.experiments.evaluate import evaluate
 
     for name, rows in PAPER_TABLE4.items():
         pf = rows["PF"]

@@ -28,13 +28,13 @@ import numpy as np
 
 from doggo_policy import contract
 from doggo_policy.actuator import ODRIVE
-from doggo_sim.baselines import LevelController, level_gains_for
-from doggo_sim.conditions import NAMED_CONDITIONS, Condition
-from doggo_sim.env import DoggoBalanceEnv
-from doggo_sim.robot_model import RobotParams
-from doggo_sim.world import SimConfig
+from doggo_sim.experiments.baselines import LevelController, level_gains_for
+from doggo_sim.experiments.conditions import NAMED_CONDITIONS, Condition
+from doggo_sim.learning.env import DoggoBalanceEnv
+from doggo_sim.physics.robot_model import RobotParams
+from doggo_sim.physics.world import SimConfig
 
-NOMINAL = np.array(contract.NOMINAL_POSITIONS)
+NOMINAL = contract.nominal_array()
 TRAIN_CONDITION = Condition(100.0, 90.0)
 SCALE = np.array(contract.ACTION_SCALE_RAD)
 

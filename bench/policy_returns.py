@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from doggo_policy.policy_file import load_policy
-from doggo_sim.train import actor_from_sac, env_nominal, env_scale, load_config, make_env
+from doggo_sim.learning.train import actor_from_sac, env_nominal, env_scale, load_config, make_env
 
 
 def policy_actor(path: str) -> Callable[[np.ndarray], np.ndarray]:

@@ -29,7 +29,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
-from doggo_sim.train import (
+from doggo_sim.learning.train import (
     DEFAULT_CONFIG_PATH,
     NormalizedObservation,
     actor_from_sac,

@@ -4,7 +4,7 @@
 ``eval.selection_conditions`` and the ``eval.selection_latency_steps`` of its config, and keeps
 the best eligible one (no fall, walk under ``eval.max_drift_mm_s``) as ``best_policy.pt``.  With
 ``eval.keep_policies`` every evaluated actor is on disk (``RUN/policies/step_*.pt``): this script
-applies the same scoring (``doggo_sim.train.evaluate_eta``, same seeds) to them under another
+applies the same scoring (``doggo_sim.learning.train.evaluate_eta``, same seeds) to them under another
 selection, e.g. delays the run did not select on, and prints the table and the best file.
 
     . scripts/env.sh && python bench/select_kept_policies.py runs/R --latency-steps 2,3
@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 
 from doggo_policy.policy_file import load_policy
-from doggo_sim.train import eligible, load_config, selection_latencies, selection_score
+from doggo_sim.learning.train import eligible, load_config, selection_latencies, selection_score
 
 
 def score(args: tuple[str, dict]) -> tuple[str, float, int, float, float]:

@@ -15,7 +15,7 @@ import argparse
 import math
 import time
 
-from doggo_sim.evaluate import RunSpec, run_specs
+from doggo_sim.experiments.evaluate import RunSpec, run_specs
 
 KP = (0.0, 0.5, 1.0, 2.0, 4.0)
 KI = (2.0, 4.0, 8.0, 16.0, 32.0)

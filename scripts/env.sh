@@ -8,7 +8,7 @@ if [ -z "${ROS_DISTRO:-}" ] || [ -d "$_doggo_root/.venv" ]; then
   export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:-$VIRTUAL_ENV}"
 fi
 if [ -f "$_doggo_root/ros2_ws/install/setup.bash" ]; then
-  # install/setup.bash breaks under `set -u` (TOOLCHAIN.md): relax it while sourcing.
+  # install/setup.bash breaks under `set -u` (docs/build.md): relax it while sourcing.
   _doggo_u=$(set +o | grep nounset); set +u
   # shellcheck disable=SC1091
   . "$_doggo_root/ros2_ws/install/setup.bash"

@@ -12,7 +12,7 @@
 #   doggo_policy tilt_monitor  summary JSON into a temp dir
 # waits for sim_node to finish, stops the others with SIGINT and prints the bench and robot mean
 # tilts and eta_PF measured over DDS, eta_CG against an in-process CG run of the same
-# condition / seed / duration (doggo_sim.evaluate.run_one), and the in-process EG eta_PF for
+# condition / seed / duration (doggo_sim.experiments.evaluate.run_one), and the in-process EG eta_PF for
 # comparison.  Exits non-zero on any failure, and when no trained policy is bundled.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -55,7 +55,7 @@ if [ -z "$POLICY" ]; then
   POLICY=$(python -c 'from doggo_policy.policy_file import bundled_policy_path; print(bundled_policy_path())')
   if [ ! -f "$POLICY" ]; then
     log "no trained policy is bundled: $POLICY does not exist."
-    log "Train one (ros2 run doggo_sim train / python -m doggo_sim.train) and bundle it, or pass --policy FILE."
+    log "Train one (ros2 run doggo_sim train / python -m doggo_sim.learning.train) and bundle it, or pass --policy FILE."
     exit 3
   fi
 fi
@@ -153,7 +153,7 @@ python - "$WORK" "$DELTA_DEG_S" "$EPSILON_DEG" "$SEED" "$DURATION_S" "$POLICY" "
 import json, sys
 from pathlib import Path
 
-from doggo_sim.evaluate import RunSpec, run_one
+from doggo_sim.experiments.evaluate import RunSpec, run_one
 
 work, delta, eps, seed, seconds, policy, out = sys.argv[1:8]
 delta, eps, seed, seconds = float(delta), float(eps), int(seed), float(seconds)

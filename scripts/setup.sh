@@ -27,7 +27,7 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$STAMP" 2>/dev/null)" != "$LOCK_SHA" ]
   [ -x .venv/bin/python ] || python3 -m venv .venv
   .venv/bin/python -m pip install -q --upgrade "pip==26.3" || .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -r requirements.lock
-  # TOOLCHAIN.md trap 1: make sure setuptools stayed below 80 after torch.
+  # docs/build.md: make sure setuptools stayed below 80 after torch.
   .venv/bin/python - <<'PY'
 import setuptools, sys
 major = int(setuptools.__version__.split(".")[0])

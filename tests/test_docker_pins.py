@@ -11,7 +11,10 @@ ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "docker" / "rig.Dockerfile"
 #: Packages whose rig version deliberately differs from the x86_64 lock: (rig version, reason).
 RIG_EXCEPTIONS = {
-    "torch": ("2.11.0", "Pi 4 Cortex-A72: a release known to run (FACTS.md s. 7, README rig)"),
+    "torch": (
+        "2.11.0",
+        "Pi 4 Cortex-A72: a release known to run (docs/hardware.md, Raspberry Pi 4B)",
+    ),
 }
 #: PyTorch's CPU-only wheel index (pytorch.org/get-started/locally: Linux, Pip, CPU).
 TORCH_CPU_INDEX = "https://download.pytorch.org/whl/cpu"

@@ -25,12 +25,12 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "sim_node = doggo_sim.sim_node:main",
-            "evaluate = doggo_sim.evaluate:main",
-            "train = doggo_sim.train:main",
-            "emulated_rig = doggo_sim.emulated_rig:main",
-            "report = doggo_sim.report:main",
-            "rig_table4 = doggo_sim.rig_table4:main",
+            "sim_node = doggo_sim.node.sim_node:main",
+            "evaluate = doggo_sim.experiments.evaluate:main",
+            "train = doggo_sim.learning.train:main",
+            "emulated_rig = doggo_sim.emulation.rig:main",
+            "report = doggo_sim.experiments.report:main",
+            "rig_table4 = doggo_sim.experiments.rig_table4:main",
         ],
     },
 )

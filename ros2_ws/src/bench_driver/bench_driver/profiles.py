@@ -92,7 +92,7 @@ class ProfileConfig:
     seed: int = 0
     geometry: BenchGeometry = field(default_factory=BenchGeometry)
     #: Soft stroke limit [m] the strokes are clamped to: the rig's by default; the simulator's
-    #: bench (``doggo_sim.robot_model.BenchParams``) has its own, for the paper's ramp tests.
+    #: bench (``doggo_sim.physics.robot_model.BenchParams``) has its own, for the paper's ramp tests.
     stroke_limit_m: float = STROKE_LIMIT_M
 
     def with_updates(self, **changes: object) -> ProfileConfig:

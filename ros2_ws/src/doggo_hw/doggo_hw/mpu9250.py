@@ -3,7 +3,7 @@
 The driver talks to any object with the three ``smbus2.SMBus`` methods it uses
 (``read_byte_data``, ``write_byte_data``, ``read_i2c_block_data``): a real ``smbus2.SMBus(1)``
 on the robot, or :class:`doggo_hw.mpu9250_emulator.Mpu9250Emulator` in tests and simulation.
-Register values follow the MPU-9250 register map and AK8963 datasheet (FACTS.md section 4).
+Register values follow the InvenSense MPU-9250 Register Map (RM-MPU-9250A-00 rev 1.6) and the AKM AK8963 datasheet (summarised in docs/hardware.md).
 
 Parts: a genuine MPU9250 (WHO_AM_I 0x71) or MPU9255 (0x73) carries the AK8963. Boards sold as
 MPU9250 that answer 0x70 or 0x75 are MPU-6500-class dies without it: their accelerometer and

@@ -11,7 +11,7 @@ coaxial upper links driven by two motors.  A joint angle is the link-side angle 
 link, positive about the trunk's **-y** axis (the foot of a straight leg moves forward), with
 zero when the upper links are horizontal (the power-on calibration pose of the real robot):
 link ``alpha`` then points forward, link ``beta`` backward.  In the firmware's leg coordinates
-(FACTS.md section 1): ``alpha = m_alpha + pi/2``, ``beta = m_beta - pi/2``,
+(Nate711/Doggo firmware, src/position_control.cpp; docs/hardware.md): ``alpha = m_alpha + pi/2``, ``beta = m_beta - pi/2``,
 ``theta = (alpha + beta) / 2``, ``gamma = (alpha - beta) / 2``.
 """
 
@@ -19,6 +19,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cache
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy only where an array helper is called (the module stays pure)
+    import numpy as np
 
 CONTRACT_VERSION = "1.0.0"
 
@@ -38,7 +43,7 @@ LEG_SIDE: dict[str, int] = {"front_left": 1, "back_left": 1, "back_right": -1, "
 LEG_END: dict[str, int] = {"front_left": 1, "back_left": -1, "back_right": -1, "front_right": 1}
 
 # --------------------------------------------------------------------------------------------
-# Robot constants (FACTS.md section 1)
+# Robot constants (Nate711/Doggo firmware, src/position_control.cpp; docs/hardware.md)
 # --------------------------------------------------------------------------------------------
 UPPER_LINK_M = 0.09  #: L1, hip to knee
 LOWER_LINK_M = 0.162  #: L2, knee to foot
@@ -226,6 +231,38 @@ def action_to_targets(action: list[float] | tuple[float, ...]) -> list[float]:
     return clamp_joint_targets(
         [NOMINAL_POSITIONS[i] + ACTION_SCALE_RAD[i] * float(a) for i, a in enumerate(action)]
     )
+
+
+@cache
+def _arrays() -> tuple[np.ndarray, np.ndarray]:
+    import numpy as np
+
+    nominal, scale = np.array(NOMINAL_POSITIONS), np.array(ACTION_SCALE_RAD)
+    nominal.flags.writeable = scale.flags.writeable = False
+    return nominal, scale
+
+
+def nominal_array() -> np.ndarray:
+    """The nominal pose ``NOMINAL_POSITIONS`` as a new (writable) float64 array [rad]."""
+    return _arrays()[0].copy()
+
+
+def actions_to_targets(actions: np.ndarray) -> np.ndarray:
+    """Policy actions (``[-1, 1]``, ``(..., 8)``) to joint targets [rad], not clamped.
+
+    The array form of :func:`action_to_targets` for the sim's hot paths, which clamp to the
+    joint limits where the targets are applied.
+    """
+    nominal, scale = _arrays()
+    return nominal + scale * actions
+
+
+def targets_to_actions(targets: np.ndarray) -> np.ndarray:
+    """Joint targets [rad] to the policy actions that command them, clipped to ``[-1, 1]``."""
+    import numpy as np
+
+    nominal, scale = _arrays()
+    return np.clip((np.asarray(targets, dtype=float) - nominal) / scale, -1.0, 1.0)
 
 
 def metadata() -> dict[str, object]:

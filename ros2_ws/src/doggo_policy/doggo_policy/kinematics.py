@@ -1,4 +1,7 @@
-"""Five-bar leg kinematics of Stanford Doggo (FACTS.md section 1), in the contract's angles.
+"""Five-bar leg kinematics of Stanford Doggo, in the contract's angles.
+
+The leg coordinates follow the Nate711/Doggo firmware (src/position_control.cpp); see
+docs/hardware.md.
 
 All functions take link-side joint angles of the contract (zero = upper links horizontal,
 positive about the trunk's -y axis) and return leg-plane coordinates: x forward, z up, metres,

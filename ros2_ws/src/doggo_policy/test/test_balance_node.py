@@ -22,7 +22,7 @@ from doggo_policy import contract, policy_file, ros_util
 from doggo_policy.orientation import remove_yaw
 
 MODULE = "doggo_policy.balance_node"
-NOMINAL = np.array(contract.NOMINAL_POSITIONS)
+NOMINAL = contract.nominal_array()
 LOWER = np.array(contract.JOINT_LOWER_RAD)
 UPPER = np.array(contract.JOINT_UPPER_RAD)
 

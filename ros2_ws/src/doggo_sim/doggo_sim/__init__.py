@@ -5,4 +5,4 @@ from gymnasium.envs.registration import register, registry
 ENV_ID = "DoggoBalance-v0"
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="doggo_sim.env:DoggoBalanceEnv")
+    register(id=ENV_ID, entry_point="doggo_sim.learning.env:DoggoBalanceEnv")

@@ -10,10 +10,10 @@ import pytest
 from bench_driver.profiles import make_profile
 from doggo_policy import contract
 from doggo_policy.actuator import ODRIVE
-from doggo_sim.actuator_model import EncoderModel, LinkActuator
-from doggo_sim.world import DoggoWorld, SimConfig
+from doggo_sim.physics.actuator_model import EncoderModel, LinkActuator
+from doggo_sim.physics.world import DoggoWorld, SimConfig
 
-NOMINAL = np.array(contract.NOMINAL_POSITIONS)
+NOMINAL = contract.nominal_array()
 
 
 def _firmware_torque(target_rad: float, q_rad: float, dq_rad_s: float) -> float:

@@ -6,8 +6,13 @@ import json
 
 import pytest
 
-from doggo_sim.conditions import NAMED_CONDITIONS, PAPER_TABLE4, Condition, parse_conditions
-from doggo_sim.evaluate import evaluate, main, results_json
+from doggo_sim.experiments.conditions import (
+    NAMED_CONDITIONS,
+    PAPER_TABLE4,
+    Condition,
+    parse_conditions,
+)
+from doggo_sim.experiments.evaluate import evaluate, main, results_json
 
 
 def test_parse_named_and_numeric_conditions():

@@ -10,8 +10,12 @@ import pytest
 
 from doggo_policy import contract
 from doggo_sim import ENV_ID
-from doggo_sim.curriculum import CurriculumConfig, DisturbanceCurriculum, RandomizationConfig
-from doggo_sim.env import DoggoBalanceEnv
+from doggo_sim.learning.curriculum import (
+    CurriculumConfig,
+    DisturbanceCurriculum,
+    RandomizationConfig,
+)
+from doggo_sim.learning.env import DoggoBalanceEnv
 
 
 def test_registered_and_spaces():

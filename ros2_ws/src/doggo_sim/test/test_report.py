@@ -9,8 +9,9 @@ import pytest
 import torch
 
 from doggo_policy.policy_file import DeterministicActor, save_policy
-from doggo_sim import ref19, report
-from doggo_sim.evaluate import GROUPS, RunSpec, add_eta_cg, main, run_specs
+from doggo_sim.experiments import posture_q as ref19
+from doggo_sim.experiments import report
+from doggo_sim.experiments.evaluate import GROUPS, RunSpec, add_eta_cg, main, run_specs
 
 
 @pytest.fixture(scope="module")
@@ -108,8 +109,8 @@ def test_local_and_ray_runs_agree(files):
 
 
 def test_plan_delays_every_run_and_table4_runs_the_named_conditions():
-    from doggo_sim.conditions import NAMED_CONDITIONS
-    from doggo_sim.report import TABLE4_GROUPS, plan
+    from doggo_sim.experiments.conditions import NAMED_CONDITIONS
+    from doggo_sim.experiments.report import TABLE4_GROUPS, plan
 
     exps = plan(5.0, 0, None, quick=True, latency_steps=2)
     assert all(s.latency_steps == 2 for runs in exps.values() for s in runs)

@@ -8,7 +8,7 @@ import textwrap
 import threading
 
 from doggo_policy import contract
-from doggo_sim.rig_shared_state import SharedRigState, Snapshot
+from doggo_sim.emulation.shared_state import SharedRigState, Snapshot
 
 
 def _snap(k: int) -> Snapshot:
@@ -58,7 +58,7 @@ def test_other_process_reads_consistent_snapshots_and_writes_targets():
     code = textwrap.dedent(
         f"""
         import sys
-        from doggo_sim.rig_shared_state import SharedRigState
+        from doggo_sim.emulation.shared_state import SharedRigState
         s = SharedRigState({state.name!r})
         seen = set()
         while len(seen) < 200:

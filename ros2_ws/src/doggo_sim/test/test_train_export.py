@@ -12,7 +12,7 @@ import yaml
 
 from doggo_policy import contract
 from doggo_policy.policy_file import PolicyFileError, load_policy
-from doggo_sim.train import (
+from doggo_sim.learning.train import (
     EVAL_CSV_COLUMNS,
     PrivilegedObservation,
     actor_from_sac,
@@ -91,9 +91,7 @@ def test_train_export_resume(tmp_path):
 
     off, sc = (np.asarray(v, dtype=np.float32) for v in observation_normalization())
     sb3_action, _ = model.predict((obs - off) / sc, deterministic=True)
-    expected = (
-        np.array(contract.NOMINAL_POSITIONS) + np.array(contract.ACTION_SCALE_RAD) * sb3_action
-    )
+    expected = contract.nominal_array() + np.array(contract.ACTION_SCALE_RAD) * sb3_action
     expected = np.clip(expected, contract.JOINT_LOWER_RAD, contract.JOINT_UPPER_RAD)
     with torch.inference_mode():
         got = policy.module(torch.as_tensor(obs)).numpy()
@@ -131,7 +129,7 @@ def test_bc_regularized_actor_step_pulls_toward_demonstrations(tmp_path):
     transparent to SB3 (learning rate schedule, state_dict)."""
     from stable_baselines3 import SAC
 
-    from doggo_sim.train import BCRegularizedOptimizer, NormalizedObservation, make_env
+    from doggo_sim.learning.train import BCRegularizedOptimizer, NormalizedObservation, make_env
 
     cfg = load_config(_tiny_overrides(tmp_path))
     env = NormalizedObservation(make_env(cfg))
@@ -242,7 +240,7 @@ def test_selection_latencies_enter_every_worst_case(tmp_path, monkeypatch):
     evaluation runs; the wrapper only records what it returned)."""
     import csv
 
-    from doggo_sim import train as train_mod
+    from doggo_sim.learning import train as train_mod
 
     real = train_mod.evaluate_eta
     calls: list[tuple[int | None, float]] = []
@@ -328,7 +326,7 @@ def test_privileged_critic_actor_sees_only_the_contract_observation(tmp_path):
     off, sc = (np.asarray(v, dtype=np.float32) for v in observation_normalization())
     raw = obs[:, :n] * sc + off
     expected = np.clip(
-        np.array(contract.NOMINAL_POSITIONS) + np.array(contract.ACTION_SCALE_RAD) * a1,
+        contract.nominal_array() + np.array(contract.ACTION_SCALE_RAD) * a1,
         contract.JOINT_LOWER_RAD,
         contract.JOINT_UPPER_RAD,
     )

@@ -10,9 +10,9 @@ import pytest
 from bench_driver.profiles import BenchGeometry, make_profile, platform_pose
 from doggo_policy import contract
 from doggo_policy.kinematics import foot_position
-from doggo_sim.world import DoggoWorld, SimConfig
+from doggo_sim.physics.world import DoggoWorld, SimConfig
 
-NOMINAL = np.array(contract.NOMINAL_POSITIONS)
+NOMINAL = contract.nominal_array()
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """Device emulators backed by the PyBullet world: the physics half of the emulated rig.
 
-No rclpy here.  :class:`SimRig` owns a :class:`~doggo_sim.world.DoggoWorld` and steps it in
+No rclpy here.  :class:`SimRig` owns a :class:`~doggo_sim.physics.world.DoggoWorld` and steps it in
 real time, one control period (``world.cfg.control_dt``, i.e. ``physics_substeps`` physics
 steps) per tick, in one thread.  The device emulators of ``doggo_hw`` and ``bench_driver``
 (unchanged) are connected to it through their own injection points:
@@ -34,14 +34,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pybullet as pb
 import yaml
 
 from bench_driver.due_emulator import BenchSample
 from bench_driver.profiles import BenchGeometry, strokes_for_pose
 from doggo_policy import contract
-from doggo_sim.rig_shared_state import Snapshot
-from doggo_sim.world import DoggoWorld, SimConfig
+from doggo_sim.emulation.shared_state import Snapshot
+from doggo_sim.physics.bullet import pb
+from doggo_sim.physics.world import DoggoWorld, SimConfig
 
 #: Per-joint (direction, zero_offset_turns) of the rig's ODrive configuration: mixed signs and
 #: non-zero offsets everywhere, so that any sign, offset or gear error shows in the dry run.
@@ -129,7 +129,7 @@ class SimRig:
         shared: Any = None,
     ) -> None:
         self.world = world or DoggoWorld(SimConfig())
-        #: Optional :class:`~doggo_sim.rig_shared_state.SharedRigState`: joint targets come
+        #: Optional :class:`~doggo_sim.emulation.shared_state.SharedRigState`: joint targets come
         #: from it and every snapshot goes to it (device processes of ``emulated_rig``).
         self.shared = shared
         self.dt = self.world.cfg.control_dt

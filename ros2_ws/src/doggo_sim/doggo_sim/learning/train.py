@@ -1,6 +1,6 @@
 """Train the SAC balance policy (Stable-Baselines3) and export it as a TorchScript policy file.
 
-``python -m doggo_sim.train --config CONFIG.yaml [--total-steps N] [--run-dir DIR] ...``
+``python -m doggo_sim.learning.train --config CONFIG.yaml [--total-steps N] [--run-dir DIR] ...``
 (``ros2 run doggo_sim train`` on a ROS machine).  A run directory holds the resolved config
 (``config.yaml``), TensorBoard logs (``tb/``), a CSV of periodic deterministic evaluations
 (``eval.csv``: steps, wall time, eta_PF at the training condition and, with
@@ -34,12 +34,12 @@ from stable_baselines3.sac.policies import Actor, SACPolicy
 from tqdm import tqdm
 
 from doggo_policy.policy_file import DeterministicActor, observation_normalization, save_policy
-from doggo_sim.curriculum import CurriculumConfig, RandomizationConfig
-from doggo_sim.env import DoggoBalanceEnv
-from doggo_sim.provenance import training_provenance
-from doggo_sim.world import SimConfig
+from doggo_sim.learning.curriculum import CurriculumConfig, RandomizationConfig
+from doggo_sim.learning.env import DoggoBalanceEnv
+from doggo_sim.learning.provenance import training_provenance
+from doggo_sim.physics.world import SimConfig
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "train.yaml"
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "train.yaml"
 
 DEFAULTS: dict[str, Any] = {
     "seed": 0,
@@ -352,7 +352,7 @@ def evaluate_eta(
 def env_nominal() -> np.ndarray:
     from doggo_policy import contract
 
-    return np.array(contract.NOMINAL_POSITIONS)
+    return contract.nominal_array()
 
 
 def env_scale() -> np.ndarray:
@@ -612,14 +612,14 @@ def add_demonstrations(
     for :func:`install_bc_term`.
     """
     from doggo_policy import contract
-    from doggo_sim.baselines import LevelController, LevelGains
+    from doggo_sim.experiments.baselines import LevelController, LevelGains
 
     demo = cfg["demonstrations"]
     if demo["controller"] != "level":
         raise ValueError(f"unknown demonstration controller {demo['controller']!r}")
     ctrl = LevelController(LevelGains(**demo.get("level_gains", {})))
     rng = np.random.default_rng(int(cfg["seed"]) + 99)
-    nominal = np.array(contract.NOMINAL_POSITIONS)
+    nominal = contract.nominal_array()
     scale = np.array(contract.ACTION_SCALE_RAD)
     offset, obs_scale = (np.asarray(v, dtype=np.float32) for v in observation_normalization())
     obs, _ = env.reset()

@@ -33,14 +33,14 @@ from doggo_policy.kinematics import motors_to_leg
 from doggo_policy.metrics import tilt_from_quaternion
 from doggo_policy.observation import build_observation
 from doggo_policy.orientation import from_rpy, multiply, normalize, to_rpy
-from doggo_sim.curriculum import (
+from doggo_sim.learning.curriculum import (
     CurriculumConfig,
     DisturbanceCurriculum,
     RandomizationConfig,
 )
-from doggo_sim.world import DoggoWorld, SimConfig
+from doggo_sim.physics.world import DoggoWorld, SimConfig
 
-_NOMINAL = np.array(contract.NOMINAL_POSITIONS)
+_NOMINAL = contract.nominal_array()
 _SCALE = np.array(contract.ACTION_SCALE_RAD)
 
 

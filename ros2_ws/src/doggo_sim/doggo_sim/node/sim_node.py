@@ -1,7 +1,7 @@
 """Node ``sim_node``: the PyBullet Doggo-on-bench simulation as a ROS 2 node.
 
-The node wraps one :class:`doggo_sim.env.DoggoBalanceEnv`, built and seeded exactly as
-:func:`doggo_sim.evaluate.run_one` builds it, so a closed loop over DDS with the ``balance``
+The node wraps one :class:`doggo_sim.learning.env.DoggoBalanceEnv`, built and seeded exactly as
+:func:`doggo_sim.experiments.evaluate.run_one` builds it, so a closed loop over DDS with the ``balance``
 node reproduces ``evaluate --groups EG`` for the same policy and seed: the policy sees the
 env's own (noisy) observations and the env adds its own action noise.
 
@@ -90,8 +90,8 @@ from std_srvs.srv import Trigger
 
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M, DisturbanceProfile, validate
 from doggo_policy import contract, ros_util
-from doggo_sim.env import DoggoBalanceEnv
-from doggo_sim.evaluate import RunSpec
+from doggo_sim.experiments.evaluate import RunSpec
+from doggo_sim.learning.env import DoggoBalanceEnv
 
 NODE_NAME = "sim_node"
 GRAVITY_M_S2 = 9.81
@@ -105,7 +105,7 @@ YAW_VARIANCE = 1e6
 NO_TRUNCATION_S = 1e7
 LATENCY_WINDOW = 5000
 
-_NOMINAL = np.array(contract.NOMINAL_POSITIONS)
+_NOMINAL = contract.nominal_array()
 _SCALE = np.array(contract.ACTION_SCALE_RAD)
 _DEFAULTS = RunSpec(100.0, 90.0, "EG", 0, 30.0)
 

@@ -3,12 +3,12 @@
 No public 3-D model of Doggo exists, so this module is the model.  Per leg (a planar five-bar
 in the trunk's x-z plane): two coaxial upper links (L1) driven by the two motors, two lower
 links (L2) on passive knees, closed at the foot by a point-to-point constraint created in
-:mod:`doggo_sim.world` (as bullet3's Minitaur closes its legs).  Only the foot sphere and the
+:mod:`doggo_sim.physics.world` (as bullet3's Minitaur closes its legs).  Only the foot sphere and the
 trunk collide.  Joint zero is the contract's: upper links horizontal, ``alpha`` forward,
 ``beta`` backward, axes along the trunk's -y so a positive angle moves a straight leg's foot
 forward.
 
-Dimensions (documented choices where FACTS.md says the fact is missing):
+Dimensions (documented choices where no public source gives the fact):
 
 * trunk: uniform box 0.42 x 0.16 x 0.128 m (the author's planar model), 4.16 kg: the real
   Doggo's "a little under 5 kg" taken as 4.8 kg, less the 0.64 kg of the eight links modelled

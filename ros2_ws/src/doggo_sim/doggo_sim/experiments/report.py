@@ -1,10 +1,10 @@
 """The paper's simulation experiments, reproduced for PF, CG, EG, REF19 and LEVEL, in one folder.
 
-    python -m doggo_sim.report --out reports/latest [--seconds 30] [--policy PATH] [--quick]
+    python -m doggo_sim.experiments.report --out reports/latest [--seconds 30] [--policy PATH] [--quick]
                                [--workers N] [--ray-address ADDR]
 
 (``ros2 run doggo_sim report`` on a ROS machine.)  One batch of evaluation runs
-(:func:`doggo_sim.evaluate.run_specs`: every local core by default, or Ray), then:
+(:func:`doggo_sim.experiments.evaluate.run_specs`: every local core by default, or Ray), then:
 
 * Tables 1-3 (``table1_mean_tilts``, ``table2_eta_EG``, ``table3_eta_REF19`` and the same for
   LEVEL, ``table2L_eta_LEVEL``): 18 conditions (delta x epsilon), sine bench, ``--seconds`` per
@@ -46,8 +46,8 @@ from typing import Any
 
 import numpy as np
 
-from doggo_sim.conditions import NAMED_CONDITIONS, PAPER_TABLE4, PAPER_TABLE4_ETA
-from doggo_sim.evaluate import (
+from doggo_sim.experiments.conditions import NAMED_CONDITIONS, PAPER_TABLE4, PAPER_TABLE4_ETA
+from doggo_sim.experiments.evaluate import (
     PAPER_CONDITIONS,
     PAPER_EPSILONS,
     RunResult,
@@ -57,7 +57,7 @@ from doggo_sim.evaluate import (
     run_specs,
     sim_description,
 )
-from doggo_sim.world import SimConfig
+from doggo_sim.physics.world import SimConfig
 
 GROUPS = ("PF", "CG", "EG", "REF19", "LEVEL")
 TABLE4_GROUPS = ("PF", "CG", "EG", "LEVEL")
@@ -843,7 +843,7 @@ def build(
 
 
 def results_ref19(specs: list[RunSpec]) -> str | None:
-    from doggo_sim.ref19 import default_model_path
+    from doggo_sim.experiments.posture_q import default_model_path
 
     paths = {s.ref19_model for s in specs if s.group == "REF19"}
     paths.discard(None)

@@ -26,7 +26,7 @@ import numpy as np
 from doggo_policy import contract
 from doggo_policy.kinematics import foot_position, inverse_kinematics
 from doggo_policy.orientation import to_rpy
-from doggo_sim.robot_model import RobotParams
+from doggo_sim.physics.robot_model import RobotParams
 
 
 @dataclass(frozen=True)

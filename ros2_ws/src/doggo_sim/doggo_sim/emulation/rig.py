@@ -5,8 +5,8 @@
 
 What runs, in four processes, as on the robot where every node is its own process:
 
-* this process: a :class:`~doggo_sim.emulated_devices.SimRig`, one
-  :class:`~doggo_sim.world.DoggoWorld` (the world itself, not ``DoggoBalanceEnv``: the
+* this process: a :class:`~doggo_sim.emulation.sim_devices.SimRig`, one
+  :class:`~doggo_sim.physics.world.DoggoWorld` (the world itself, not ``DoggoBalanceEnv``: the
   hardware path has its own sensors, so there is no observation or action noise to switch
   off, and no env-side observation code is used) stepped in real time by one physics thread,
   one control period (``physics_substeps`` physics steps) per tick; and the
@@ -14,17 +14,17 @@ What runs, in four processes, as on the robot where every node is its own proces
   callback is the simulated platform: the Due's firmware emulation plans the stepper motion,
   the world's platform follows those planned strokes, the Due reports the simulated
   platform's strokes and Gyro B;
-* three device processes (:mod:`doggo_sim.emulated_rig_device`): ``imu_node`` on an emulated
+* three device processes (:mod:`doggo_sim.emulation.device_node`): ``imu_node`` on an emulated
   MPU9250 register map whose motion is the simulated trunk (IMU frame = trunk frame, with a
   constant gyro bias and small noise that the node's start-up bias estimation must remove);
   ``odrive_node`` on an emulated object tree of four boards whose axis plants are the
   simulated motor joints, configured by a copy of the shipped ``odrive.yaml`` with mixed
-  directions and non-zero zero offsets (:data:`~doggo_sim.emulated_devices.
+  directions and non-zero zero offsets (:data:`~doggo_sim.emulation.sim_devices.
   RIG_AXIS_SETTINGS`), parsed by the node exactly as on the robot; ``bench_node`` on the
   Due's pty (``emulate:=false``).
 
 The world's state crosses the process boundary through
-:class:`~doggo_sim.rig_shared_state.SharedRigState` (shared memory): each tick the physics
+:class:`~doggo_sim.emulation.shared_state.SharedRigState` (shared memory): each tick the physics
 thread publishes one snapshot, so every device reports the same physical instant, and reads
 the joint targets the ODrive plants wrote.  One process for everything (the first version)
 shared one interpreter lock between physics, four board threads, the IMU timer and the pty
@@ -73,10 +73,10 @@ import rclpy
 from bench_driver.due_emulator import DueEmulator
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M
 from doggo_policy.ros_util import EXECUTORS
-from doggo_sim.conditions import NAMED_CONDITIONS
-from doggo_sim.emulated_devices import SimRig, rig_config_yaml
-from doggo_sim.emulated_rig_device import DEVICES
-from doggo_sim.rig_shared_state import SharedRigState
+from doggo_sim.emulation.device_node import DEVICES
+from doggo_sim.emulation.shared_state import SharedRigState
+from doggo_sim.emulation.sim_devices import SimRig, rig_config_yaml
+from doggo_sim.experiments.conditions import NAMED_CONDITIONS
 
 NODE_LOG = "emulated_rig"
 
@@ -161,7 +161,7 @@ class EmulatedRigProcess:
         self.sim.start()
         self.children: dict[str, subprocess.Popen] = {}
         for dev in DEVICES:
-            cmd = [sys.executable, "-m", "doggo_sim.emulated_rig_device", dev, *common]
+            cmd = [sys.executable, "-m", "doggo_sim.emulation.device_node", dev, *common]
             self.children[dev] = subprocess.Popen(cmd + extra[dev] + ros_args[1:], env=env)
 
     def _dead_children(self) -> list[str]:

@@ -45,7 +45,7 @@ def versions(names: tuple[str, ...] = TRAINING_PACKAGES) -> dict[str, str | None
 def training_provenance(step: int, selection_score: float | None) -> dict[str, Any]:
     """The trainer's record for a file exported at ``step`` with its selection score
     (eta_PF in percent: the worst case over the selection conditions)."""
-    from doggo_sim.world import SimConfig
+    from doggo_sim.physics.world import SimConfig
 
     return {
         "training_step": int(step),
@@ -53,5 +53,5 @@ def training_provenance(step: int, selection_score: float | None) -> dict[str, A
         "git": git_commit(),
         "versions": versions(),
         "sim_digest": SimConfig().digest(),
-        "trained_by": "doggo_sim.train (Stable-Baselines3 SAC)",
+        "trained_by": "doggo_sim.learning.train (Stable-Baselines3 SAC)",
     }

@@ -2,7 +2,7 @@
 
 Shared by the Gymnasium env, the evaluation runner and the ROS sim node, so all of them run
 the same physics.  Each joint's actuator is the rig's ODrive position cascade seen at the link
-(:mod:`doggo_sim.actuator_model`, derived from :data:`doggo_policy.actuator.ODRIVE`, the
+(:mod:`doggo_sim.physics.actuator_model`, derived from :data:`doggo_policy.actuator.ODRIVE`, the
 settings ``odrive_setup`` writes), evaluated every physics step.  What :meth:`joint_states`
 returns is what the ODrive bridge reads: the encoder count, the PLL's delayed velocity and
 the controller's torque output at the read instant (gear ratio x 8.27 Iq / KV).  The platform is a dynamic
@@ -21,16 +21,21 @@ from dataclasses import asdict, dataclass, field
 from functools import cache
 
 import numpy as np
-import pybullet as pb
-from pybullet_utils import bullet_client
 
 from bench_driver.profiles import BenchGeometry, DisturbanceProfile, ProfileConfig, platform_pose
 from doggo_policy import contract
 from doggo_policy.actuator import ODRIVE, ODriveSettings
 from doggo_policy.kinematics import foot_position, motors_to_leg
 from doggo_policy.metrics import tilt_from_quaternion
-from doggo_sim.actuator_model import EncoderModel, LinkActuator
-from doggo_sim.robot_model import BenchParams, RobotParams, bench_urdf, knee_angles, robot_urdf
+from doggo_sim.physics.actuator_model import EncoderModel, LinkActuator
+from doggo_sim.physics.bullet import bullet_client, client, pb
+from doggo_sim.physics.robot_model import (
+    BenchParams,
+    RobotParams,
+    bench_urdf,
+    knee_angles,
+    robot_urdf,
+)
 
 
 @dataclass(frozen=True)
@@ -154,7 +159,7 @@ class DoggoWorld:
 
     def __init__(self, cfg: SimConfig | None = None, gui: bool = False) -> None:
         self.cfg = cfg or SimConfig()
-        self._p = bullet_client.BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+        self._p = client(gui)
         p = self._p
         self._cid: int = p._client  #: raw client id for the hot path
         p.setGravity(0, 0, -9.81)
@@ -221,7 +226,7 @@ class DoggoWorld:
         self.frozen = False  #: hold the platform at the profile's t = 0 pose (settling)
         self.t = 0.0
         self.torques = np.zeros(contract.NUM_JOINTS)
-        self.targets = np.array(contract.NOMINAL_POSITIONS)
+        self.targets = contract.nominal_array()
         self._act = self.cfg.actuator
         self._enc = self.cfg.encoder
         #: Share of a physics step the PLL's delay spans (velocity interpolation weight).

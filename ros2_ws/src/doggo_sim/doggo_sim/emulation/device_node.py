@@ -1,6 +1,6 @@
 """One device process of ``emulated_rig``: a hardware node, unchanged, on its emulated device.
 
-``python -m doggo_sim.emulated_rig_device {imu,odrive,bench} --shm NAME [options] [--ros-args ...]``
+``python -m doggo_sim.emulation.device_node {imu,odrive,bench} --shm NAME [options] [--ros-args ...]``
 (started by ``emulated_rig``, not by users).  Each process is what runs on the robot, the
 node of ``doggo_hw`` or ``bench_driver`` in its own interpreter, with the device below it
 emulated at its lowest interface:
@@ -8,7 +8,7 @@ emulated at its lowest interface:
 * ``imu``: :class:`doggo_hw.imu_node.ImuNode` on an :class:`~doggo_hw.mpu9250_emulator.
   Mpu9250Emulator` (SMBus register map) whose motion is the shared trunk state;
 * ``odrive``: ``odrive_node`` on an :class:`~doggo_hw.odrive_emulator.EmulatedRig` (object
-  tree of four boards) whose axis plants are :class:`~doggo_sim.emulated_devices.
+  tree of four boards) whose axis plants are :class:`~doggo_sim.emulation.sim_devices.
   SimMotorPlant` on the shared state (they write the joint targets back);
 * ``bench``: :class:`bench_driver.bench_node.BenchNode` on the Due emulator's pseudo-terminal
   (``--port``), started when the physics process raises the ``bench_start`` flag.
@@ -33,7 +33,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M
 from doggo_policy.ros_util import EXECUTORS, make_executor
-from doggo_sim.rig_shared_state import SharedRigState
+from doggo_sim.emulation.shared_state import SharedRigState
 
 #: MPU9250 imperfections of the emulated chip (a constant gyro bias the node must remove).
 IMU_ERRORS = dict(gyro_bias=(0.004, -0.006, 0.002), gyro_noise_std=0.001, accel_noise_std=0.01)
@@ -78,7 +78,7 @@ def _make_node(args: argparse.Namespace, shared: SharedRigState, context):
         from doggo_hw.odrive_bridge import BoardState
         from doggo_hw.odrive_config import load_config
         from doggo_hw.odrive_node import GIL_SWITCH_INTERVAL_S, create_node
-        from doggo_sim.emulated_devices import odrive_rig
+        from doggo_sim.emulation.sim_devices import odrive_rig
 
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)  # as odrive_node's own main does
         # The bench run follows the stand check (README "The real rig", step 6), so the

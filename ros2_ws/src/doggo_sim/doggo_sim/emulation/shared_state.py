@@ -2,7 +2,7 @@
 
 On the robot the IMU, ODrive and bench nodes are separate processes; in ``emulated_rig`` they
 are too, so that they do not share one interpreter lock with the physics.  The physics
-process owns a :class:`~doggo_sim.emulated_devices.SimRig` and publishes each tick's
+process owns a :class:`~doggo_sim.emulation.sim_devices.SimRig` and publishes each tick's
 :class:`Snapshot` here; the device processes read it and write
 the ODrive axes' joint targets back.  No rclpy and no pybullet here.
 

@@ -59,7 +59,7 @@ import numpy as np
 from doggo_policy import contract
 from doggo_policy.kinematics import foot_position, inverse_kinematics
 from doggo_policy.orientation import to_rpy
-from doggo_sim.robot_model import RobotParams
+from doggo_sim.physics.robot_model import RobotParams
 
 NUM_ACTIONS = 8
 ACTION_NAMES = (
@@ -271,12 +271,12 @@ class Ref19Controller:
 
 def q_learning(cfg: Ref19Config) -> tuple[np.ndarray, np.ndarray]:
     """Tabular Q-learning in the sim from the kinematic prior; returns (Q, visit counts)."""
-    from doggo_sim.env import DoggoBalanceEnv
+    from doggo_sim.learning.env import DoggoBalanceEnv
 
     rng = np.random.default_rng(cfg.seed)
     q = kinematic_prior(cfg)
     visits = np.zeros(q.shape, dtype=np.int64)
-    nominal = np.array(contract.NOMINAL_POSITIONS)
+    nominal = contract.nominal_array()
     scale = np.array(contract.ACTION_SCALE_RAD)
     env = DoggoBalanceEnv(
         delta_deg_s=cfg.delta_deg_s,
@@ -361,7 +361,7 @@ def train(cfg: Ref19Config | None = None) -> Ref19Model:
 def default_model_path(cfg: Ref19Config | None = None) -> Path:
     cfg = cfg or Ref19Config()
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "doggo_sim"
-    from doggo_sim.world import SimConfig
+    from doggo_sim.physics.world import SimConfig
 
     # Keyed by the physics too: a model learned on other physics is never reused.
     return base / f"ref19_{cfg.digest()}_sim{SimConfig().digest()}.npz"
@@ -376,7 +376,7 @@ def load_or_train(path: str | os.PathLike | None = None, cfg: Ref19Config | None
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m doggo_sim.ref19 [--out PATH] [--episodes N]``: train and summarise."""
+    """``python -m doggo_sim.experiments.posture_q [--out PATH] [--episodes N]``: train and summarise."""
     import argparse
 
     ap = argparse.ArgumentParser(prog="ref19", description="train the REF19 table policy + MLP")

@@ -34,7 +34,7 @@ from sensor_msgs.msg import Imu, JointState
 from doggo_policy import contract
 from doggo_policy.metrics import tilt_from_quaternion
 from doggo_policy.ros_util import CONTROL_QOS
-from doggo_sim.conditions import NAMED_CONDITIONS
+from doggo_sim.experiments.conditions import NAMED_CONDITIONS
 
 WARMUP_S = 2.0  #: level bench, then the bench node's 1 s fade-in
 

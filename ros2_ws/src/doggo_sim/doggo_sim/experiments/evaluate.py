@@ -1,15 +1,15 @@
 """Evaluation runner: groups x vibration conditions -> mean tilts and balance efficiencies.
 
-``python -m doggo_sim.evaluate --conditions 100:90,50:45 --groups PF,CG,EG --seconds 30``
+``python -m doggo_sim.experiments.evaluate --conditions 100:90,50:45 --groups PF,CG,EG --seconds 30``
 (``ros2 run doggo_sim evaluate`` on a ROS machine).  Groups:
 
 * ``PF``: the bench platform itself (its mean theta_z);
 * ``CG``: the robot with its joints held at the initial pose (no controller);
 * ``EG``: the trained policy (``--policy PATH``, default the bundled policy file);
-* ``REF19``: our reimplementation of the paper's reference [19] (:mod:`doggo_sim.ref19`: a
+* ``REF19``: our reimplementation of the paper's reference [19] (:mod:`doggo_sim.experiments.posture_q`: a
   Q-learned table over discretised trunk roll / pitch choosing among 8 kinematic posture moves,
   approximated by an MLP); ``--ref19-model PATH`` (default: trained once and cached);
-* ``LEVEL``: the model-based PI levelling baseline (:class:`doggo_sim.baselines.LevelController`).
+* ``LEVEL``: the model-based PI levelling baseline (:class:`doggo_sim.experiments.baselines.LevelController`).
 
 ``--policy`` applies to EG only.  Experiments: ``--disturbance sine|ramp|random|off`` with
 ``--ramp-rate`` (boundary tests, Figs. 11-12: the run ends when the robot falls and the JSON
@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from doggo_policy import contract
-from doggo_sim.conditions import (  # noqa: F401  (re-exported: the evaluation's conditions)
+from doggo_sim.experiments.conditions import (  # noqa: F401  (re-exported: the evaluation's conditions)
     NAMED_CONDITIONS,
     PAPER_CONDITIONS,
     PAPER_DELTAS,
@@ -121,7 +121,7 @@ def _controller(spec: RunSpec):
     if spec.group in ("PF", "CG"):
         return None
     if spec.group == "LEVEL":
-        from doggo_sim.baselines import LevelController, level_gains_for
+        from doggo_sim.experiments.baselines import LevelController, level_gains_for
 
         gains = level_gains_for(spec.latency_steps)
         if spec.level_kp is not None:
@@ -130,7 +130,7 @@ def _controller(spec: RunSpec):
             gains = replace(gains, ki=spec.level_ki)
         return LevelController(gains)
     if spec.group == "REF19":
-        from doggo_sim.ref19 import Ref19Controller, Ref19Model, load_or_train
+        from doggo_sim.experiments.posture_q import Ref19Controller, Ref19Model, load_or_train
 
         return Ref19Controller(Ref19Model.load(spec.ref19_model or load_or_train()))
     import torch
@@ -150,7 +150,7 @@ def _controller(spec: RunSpec):
 
 def run_one(spec: RunSpec) -> RunResult:
     """Run one group at one condition in this process."""
-    from doggo_sim.env import DoggoBalanceEnv
+    from doggo_sim.learning.env import DoggoBalanceEnv
 
     controller = _controller(spec)
     held = controller is None
@@ -168,7 +168,7 @@ def run_one(spec: RunSpec) -> RunResult:
         obs_latency_steps=spec.latency_steps,
         **({} if spec.amplitude_m is None else {"amplitude_m": spec.amplitude_m}),
     )
-    nominal = np.array(contract.NOMINAL_POSITIONS)
+    nominal = contract.nominal_array()
     scale = np.array(contract.ACTION_SCALE_RAD)
     series: dict[str, list[float]] = {"t": [], "robot": [], "bench": []}
     try:
@@ -257,7 +257,7 @@ def run_specs(
     default here, trained once before any worker starts.
     """
     if any(s.group == "REF19" and s.ref19_model is None for s in specs):
-        from doggo_sim.ref19 import load_or_train
+        from doggo_sim.experiments.posture_q import load_or_train
 
         path = str(load_or_train())
         specs = [
@@ -357,7 +357,7 @@ def evaluate(
 def sim_description() -> dict[str, Any]:
     """What the runs were measured on: the sim's actuator, rates, model and bench amplitude."""
     from bench_driver.profiles import DEFAULT_AMPLITUDE_M
-    from doggo_sim.world import SimConfig
+    from doggo_sim.physics.world import SimConfig
 
     return {**SimConfig().description(), "bench_amplitude_m": DEFAULT_AMPLITUDE_M}
 
@@ -442,7 +442,7 @@ def main(argv: list[str] | None = None) -> int:
             args.trunk_mass > 0 and math.isfinite(args.trunk_mass)
         ):
             raise ValueError("--trunk-mass must be > 0")
-        from doggo_sim.env import DoggoBalanceEnv
+        from doggo_sim.learning.env import DoggoBalanceEnv
 
         if not 0 <= args.latency_steps <= DoggoBalanceEnv.MAX_LATENCY_STEPS:
             raise ValueError(f"--latency-steps must be in [0, {DoggoBalanceEnv.MAX_LATENCY_STEPS}]")

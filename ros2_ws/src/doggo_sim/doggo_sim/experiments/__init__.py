@@ -1,0 +1,1 @@
+"""Experiments: evaluation runs, the paper's conditions and tables as data, baselines, the report."""

@@ -1,0 +1,1 @@
+"""Learning: the Gymnasium env, the disturbance curriculum and the SAC trainer."""

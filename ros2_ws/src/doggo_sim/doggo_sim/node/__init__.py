@@ -1,0 +1,1 @@
+"""The sim node: the simulation behind the rig's ROS topics."""
