@@ -12,7 +12,7 @@ import pytest
 
 from doggo_hw.odrive_setup import plan
 from doggo_policy import contract
-from doggo_sim.world import SimConfig
+from doggo_sim.physics.world import SimConfig
 
 #: odrive_setup attribute (per axis) -> ODriveSettings field the sim uses.
 FIELDS = {

@@ -11,8 +11,8 @@ from __future__ import annotations
 import pytest
 
 from doggo_policy.policy_file import bundled_policy_path, load_policy
-from doggo_sim.evaluate import PAPER_CONDITIONS, evaluate
-from doggo_sim.report import PAPER_ETA
+from doggo_sim.experiments.evaluate import PAPER_CONDITIONS, evaluate
+from doggo_sim.experiments.report import PAPER_ETA
 
 
 @pytest.fixture(scope="module")
@@ -50,10 +50,10 @@ def test_stays_level_and_on_the_spot_for_two_minutes(delta):
     import torch
 
     from doggo_policy import contract
-    from doggo_sim.env import DoggoBalanceEnv
+    from doggo_sim.learning.env import DoggoBalanceEnv
 
     policy = load_policy(bundled_policy_path())
-    nominal, scale = np.array(contract.NOMINAL_POSITIONS), np.array(contract.ACTION_SCALE_RAD)
+    nominal, scale = contract.nominal_array(), np.array(contract.ACTION_SCALE_RAD)
     env = DoggoBalanceEnv(delta_deg_s=delta, epsilon_deg=90.0, episode_seconds=120.0)
     try:
         obs, _ = env.reset(seed=0)

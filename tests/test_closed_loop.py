@@ -183,7 +183,7 @@ def test_closed_loop_matches_evaluate_and_records_every_period(graph, policy_pat
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
-    from doggo_sim.evaluate import RunSpec, run_one
+    from doggo_sim.experiments.evaluate import RunSpec, run_one
 
     seed = 0
     bag = tmp_path / "bag"
@@ -380,7 +380,7 @@ def test_reset_service_restarts_the_episode(graph):
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 
-    nominal = np.array(contract.NOMINAL_POSITIONS)
+    nominal = contract.nominal_array()
     offset = np.array([0.25, -0.25] * len(contract.LEG_NAMES))  # legs extended: gamma + 0.25
     states: list[tuple[int, np.ndarray]] = []
     graph.node.create_subscription(

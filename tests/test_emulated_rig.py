@@ -12,7 +12,7 @@
    ``tilt_monitor``) against ``sim_node`` in real time, then against ``emulated_rig``; the
    rig's η_PF must be within 3 percentage points of sim_node's (the issue's bound; measured
    gaps 2.1-2.2 pp in 30 s runs on this 2-core machine).  The in-process lockstep figure
-   (``doggo_sim.evaluate.run_one``, noise 0) is printed beside them.  Policy:
+   (``doggo_sim.experiments.evaluate.run_one``, noise 0) is printed beside them.  Policy:
    ``$DOGGO_TEST_POLICY`` if set, else the bundled policy file; the test is skipped when
    neither exists.
 
@@ -52,7 +52,7 @@ def _plant_vs_driver(tmp_path: Path, plant_cls) -> tuple[list[str], dict]:
     from doggo_hw.odrive_config import load_config
     from doggo_hw.odrive_node import create_node
     from doggo_policy.ros_util import CONTROL_QOS
-    from doggo_sim.emulated_devices import SimRig, odrive_rig, rig_config_yaml
+    from doggo_sim.emulation.sim_devices import SimRig, odrive_rig, rig_config_yaml
 
     path = tmp_path / "odrive_rig.yaml"
     # One interpreter lock for physics, board threads and executor: a stall of the whole test
@@ -141,7 +141,7 @@ def _fast_gil_switching():
 
 
 def test_sim_odrive_plant_and_driver_agree(ros_domain, tmp_path):
-    from doggo_sim.emulated_devices import SimMotorPlant
+    from doggo_sim.emulation.sim_devices import SimMotorPlant
 
     failures, figures = _plant_vs_driver(tmp_path, SimMotorPlant)
     assert not failures, failures
@@ -153,7 +153,7 @@ def test_sim_odrive_plant_and_driver_agree(ros_domain, tmp_path):
 
 
 def _broken_plants():
-    from doggo_sim.emulated_devices import SimMotorPlant
+    from doggo_sim.emulation.sim_devices import SimMotorPlant
 
     class IqSignFlipped(SimMotorPlant):
         def advance(self, now, armed, input_pos_turns, current_lim_a):
@@ -304,7 +304,7 @@ def test_emulated_rig_eta_matches_sim(ros_domain, tmp_path):
     )
     assert "bench streaming" in rig["plant_log"], rig["plant_log"][-3000:]
 
-    from doggo_sim.evaluate import RunSpec, run_one
+    from doggo_sim.experiments.evaluate import RunSpec, run_one
 
     ref = run_one(
         RunSpec(
