@@ -18,10 +18,12 @@ reports ERROR (fault present) or WARN (recovering) on /diagnostics.  It leaves s
 ``recover_periods`` consecutive healthy periods.  It also starts in safe hold.  Every command
 goes through ``contract.clamp_joint_targets`` (finite, inside limits).
 
-Parameters: ``policy`` (file, default the bundled one), ``rate_hz``, ``stale_periods``,
-``max_tilt_deg``, ``lockstep``, ``recover_periods``, ``wall_timeout_s`` (receive-age guard;
-0 = ``stale_periods`` periods, or 1 s under sim time), ``diagnostics_period_s``, ``executor``
-(``events``, the default: rclpy's C++ EventsExecutor; ``single``: SingleThreadedExecutor).
+Parameters (typed: a value of another type is refused).  Read-only, fixed at start (a
+``ros2 param set`` is refused): ``policy`` (file, default the bundled one), ``rate_hz``,
+``lockstep``, ``diagnostics_period_s``, ``executor`` (``events``, the default: rclpy's C++
+EventsExecutor; ``single``: SingleThreadedExecutor).  Applied on set, validated (a bad value is
+refused with the reason): ``max_tilt_deg``, ``stale_periods``, ``recover_periods``,
+``wall_timeout_s`` (receive-age guard; 0 = ``stale_periods`` periods, or 1 s under sim time).
 """
 
 from __future__ import annotations
@@ -30,15 +32,16 @@ import math
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 
 from doggo_policy import contract, observation, policy_file, ros_util
@@ -49,12 +52,71 @@ DEFAULT_RECOVER_PERIODS = 10
 LATENCY_WINDOW = 2000
 
 
-def one_line(exc: BaseException) -> str:
-    """First non-empty line of an exception's text (torch errors carry C++ traces)."""
-    for line in str(exc).splitlines():
-        if line.strip():
-            return line.strip()[:400]
-    return type(exc).__name__
+def _positive(value: float) -> str | None:
+    return None if math.isfinite(value) and value > 0.0 else "must be a finite number > 0"
+
+
+def _non_negative(value: float) -> str | None:
+    return None if math.isfinite(value) and value >= 0.0 else "must be a finite number >= 0"
+
+
+def _tilt_limit(value: float) -> str | None:
+    return None if 0.0 < value <= 90.0 else "must be in (0, 90] deg"
+
+
+def _at_least_one(value: int) -> str | None:
+    return None if value >= 1 else "must be >= 1"
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter of the node: its default (which fixes its type), and how a value is checked."""
+
+    name: str
+    default: object
+    description: str
+    read_only: bool = False
+    check: Callable[..., str | None] | None = None  #: why a value is refused, or None
+
+    def refusal(self, value: object) -> str | None:
+        """Why ``value`` is refused, or None."""
+        return None if self.check is None else self.check(value)
+
+
+PARAMETERS = (
+    ParameterSpec(
+        "policy", str(policy_file.bundled_policy_path()), "TorchScript file", read_only=True
+    ),
+    ParameterSpec(
+        "rate_hz", contract.CONTROL_RATE_HZ, "timer-mode rate [Hz]", read_only=True, check=_positive
+    ),
+    ParameterSpec("lockstep", False, "one command per /joint_states message", read_only=True),
+    ParameterSpec(
+        "diagnostics_period_s", 1.0, "/diagnostics period [s]", read_only=True, check=_positive
+    ),
+    ParameterSpec(
+        "max_tilt_deg", DEFAULT_MAX_TILT_DEG, "safe-hold trunk tilt [deg]", check=_tilt_limit
+    ),
+    ParameterSpec(
+        "stale_periods",
+        float(contract.STALE_AFTER_PERIODS),
+        "inputs older than this many control periods are stale",
+        check=_positive,
+    ),
+    ParameterSpec(
+        "recover_periods",
+        DEFAULT_RECOVER_PERIODS,
+        "healthy periods before leaving safe hold",
+        check=_at_least_one,
+    ),
+    ParameterSpec(
+        "wall_timeout_s",
+        0.0,
+        "receive-age guard [s] (0: stale_periods periods, or 1 s under sim time)",
+        check=_non_negative,
+    ),
+)
+SPECS = {spec.name: spec for spec in PARAMETERS}
 
 
 class BalanceNode(Node):
@@ -62,34 +124,13 @@ class BalanceNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        dyn = ParameterDescriptor(dynamic_typing=True)
-        self.declare_parameter("policy", str(policy_file.bundled_policy_path()))
-        self.declare_parameter("rate_hz", contract.CONTROL_RATE_HZ, dyn)
-        self.declare_parameter("stale_periods", float(contract.STALE_AFTER_PERIODS), dyn)
-        self.declare_parameter("max_tilt_deg", DEFAULT_MAX_TILT_DEG, dyn)
-        self.declare_parameter("lockstep", False)
-        self.declare_parameter("recover_periods", DEFAULT_RECOVER_PERIODS, dyn)
-        self.declare_parameter("wall_timeout_s", 0.0, dyn)
-        self.declare_parameter("diagnostics_period_s", 1.0, dyn)
+        self._declare_parameters()
         self.executor_kind = ros_util.declare_executor_parameter(self)
-
         p = self.get_parameter
         self.rate_hz = float(p("rate_hz").value)
-        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
-            raise ValueError(f"rate_hz must be > 0, got {self.rate_hz}")
         self.period_s = 1.0 / self.rate_hz
-        self.limits = observation.HealthLimits(
-            period_s=self.period_s,
-            stale_periods=float(p("stale_periods").value),
-            max_tilt_rad=math.radians(float(p("max_tilt_deg").value)),
-        )
         self.lockstep = bool(p("lockstep").value)
-        self.recover_periods = max(1, int(p("recover_periods").value))
-        wall = float(p("wall_timeout_s").value)
-        sim_time = bool(p("use_sim_time").value)
-        if wall <= 0.0:
-            wall = max(self.limits.stale_after_s, 1.0) if sim_time else self.limits.stale_after_s
-        self.wall_timeout_s = wall
+        self._apply_parameters()
 
         torch.set_num_threads(1)  # a small MLP: one thread is faster and has less jitter
         self.policy = policy_file.load_policy(str(p("policy").value))
@@ -131,12 +172,55 @@ class BalanceNode(Node):
         else:
             self.create_timer(self.period_s, self._on_timer)
         diag_period = max(0.05, float(p("diagnostics_period_s").value))
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
         self.create_timer(diag_period, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
             f"policy {self.policy.path} loaded; {'lockstep' if self.lockstep else 'timer'} mode "
             f"at {self.rate_hz:g} Hz, stale after {self.limits.stale_after_s * 1e3:.0f} ms, "
             f"max tilt {math.degrees(self.limits.max_tilt_rad):.1f} deg"
         )
+
+    # ---------------------------------------------------------------------------------------
+    # Parameters
+    # ---------------------------------------------------------------------------------------
+    def _declare_parameters(self) -> None:
+        """Declare :data:`PARAMETERS`, typed by their defaults; ValueError for a bad value."""
+        for spec in PARAMETERS:
+            descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+            value = self.declare_parameter(spec.name, spec.default, descriptor).value
+            why = spec.refusal(value)
+            if why:
+                raise ValueError(f"{spec.name} {why}, got {value!r}")
+
+    def _apply_parameters(self) -> None:
+        """Take the applied-on-set parameters' current values into the safety checks."""
+        p = self.get_parameter
+        self.limits = observation.HealthLimits(
+            period_s=self.period_s,
+            stale_periods=float(p("stale_periods").value),
+            max_tilt_rad=math.radians(float(p("max_tilt_deg").value)),
+        )
+        self.recover_periods = int(p("recover_periods").value)
+        wall = float(p("wall_timeout_s").value)
+        if wall <= 0.0:
+            stale = self.limits.stale_after_s
+            wall = max(stale, 1.0) if bool(p("use_sim_time").value) else stale
+        self.wall_timeout_s = wall
+
+    def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse a value its spec refuses (rclpy has already refused read-only ones and types)."""
+        for param in params:
+            spec = SPECS.get(param.name)
+            why = spec.refusal(param.value) if spec is not None else None
+            if why:
+                return SetParametersResult(successful=False, reason=f"{param.name} {why}")
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params: list[Parameter]) -> None:
+        self._apply_parameters()
+        for param in params:
+            self.get_logger().info(f"{param.name} = {param.value} (applied)")
 
     # ---------------------------------------------------------------------------------------
     # Inputs
@@ -211,7 +295,7 @@ class BalanceNode(Node):
         try:
             targets = self.policy(obs)
         except Exception as exc:  # a scripted module may raise at run time
-            return None, f"policy raised: {one_line(exc)}"
+            return None, f"policy raised: {ros_util.one_line(exc)}"
         finally:
             self.latencies_ms.append((time.perf_counter() - t0) * 1e3)
             self.cycles += 1
@@ -300,24 +384,14 @@ class BalanceNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point: exit 0 on SIGINT/SIGTERM, 2 with one stderr line if the policy is bad."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = BalanceNode()
-    except (policy_file.PolicyFileError, ValueError) as exc:
-        print(f"{NODE_NAME}: cannot start: {one_line(exc)}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
-    except Exception as exc:  # anything else while loading the policy: still one line
-        print(f"{NODE_NAME}: cannot start: {type(exc).__name__}: {one_line(exc)}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        ros_util.spin_until_signal(node, executor=node.executor_kind)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Entry point: exit 0 on SIGINT/SIGTERM, 2 with one stderr line if the node cannot start."""
+    return ros_util.run_node(
+        NODE_NAME,
+        BalanceNode,
+        args,
+        start_errors=(policy_file.PolicyFileError, ValueError),
+        any_start_error=True,
+    )
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ Imports rclpy and message packages: use only from node modules, never from the c
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
@@ -143,3 +143,51 @@ def spin_until_signal(
         for s, h in previous.items():
             signal.signal(s, h)
     return received[0] if received else 0
+
+
+def one_line(exc: BaseException) -> str:
+    """First non-empty line of an exception's text (torch errors carry C++ traces)."""
+    for line in str(exc).splitlines():
+        if line.strip():
+            return line.strip()[:400]
+    return type(exc).__name__
+
+
+def run_node(
+    name: str,
+    make_node: Callable[[], Node],
+    args: list[str] | None = None,
+    start_errors: tuple[type[BaseException], ...] = (ValueError,),
+    any_start_error: bool = False,
+    on_signal: Callable[[Node], object] | None = None,
+) -> int:
+    """A node's ``main``: build it, spin until SIGINT / SIGTERM, ``on_signal(node)``, close.
+
+    Returns 0, or 2 with one stderr line ``NAME: cannot start: ...`` (no traceback) when
+    ``make_node`` raises one of ``start_errors`` (or, with ``any_start_error``, any Exception,
+    named by its type).  The node's ``executor_kind`` attribute, if any, picks the executor.
+    """
+    import sys
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    catch = (Exception,) if any_start_error else start_errors
+    try:
+        node = make_node()
+    except catch as exc:
+        why = one_line(exc)
+        if not isinstance(exc, start_errors):
+            why = f"{type(exc).__name__}: {why}"
+        print(f"{name}: cannot start: {why}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        spin_until_signal(node, executor=getattr(node, "executor_kind", "single"))
+        if on_signal is not None:
+            on_signal(node)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

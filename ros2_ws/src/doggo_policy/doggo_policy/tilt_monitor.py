@@ -23,10 +23,8 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
@@ -101,7 +99,6 @@ class TiltPairing:
 
     def summary(self) -> dict[str, Any]:
         """Numbers of the summary line (degrees, percent)."""
-        eta = self.eta.eta
         return {
             "pairs": self.eta.count,
             "dropped": self.dropped,
@@ -110,7 +107,7 @@ class TiltPairing:
             "mean_tilt_bench_deg": math.degrees(self.eta.mean_reference)
             if self.eta.count
             else None,
-            "eta_pf_percent": 100.0 * eta if eta is not None else None,
+            "eta_pf_percent": self.eta.eta_percent,
         }
 
 
@@ -191,20 +188,7 @@ class TiltMonitor(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point: spin until SIGINT/SIGTERM, then print the summary."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = TiltMonitor()
-    except ValueError as exc:
-        print(f"{NODE_NAME}: cannot start: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        ros_util.spin_until_signal(node, executor=node.executor_kind)
-        node.finish()
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return ros_util.run_node(NODE_NAME, TiltMonitor, args, on_signal=TiltMonitor.finish)
 
 
 if __name__ == "__main__":

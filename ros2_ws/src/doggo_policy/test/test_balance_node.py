@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import math
-import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -290,35 +287,95 @@ def test_timer_mode_holds_when_inputs_stop(ros, random_policy, executor: str) ->
     assert rc == 0, err
 
 
+def test_parameters_are_read_only_or_applied_on_set(ros, random_policy) -> None:
+    """What ``ros2 param set`` does, over DDS: a read-only parameter is refused; an applied one
+    takes effect at once, and a bad value or type for it is refused with the reason."""
+    path, _ = random_policy
+    policy = policy_file.load_policy(path)
+    ros.start(MODULE, policy=path, lockstep=True, recover_periods=1, diagnostics_period_s=0.2)
+    phys = FakePhysics(ros)
+    phys.wait_connected()
+    np.testing.assert_allclose(phys.exchange(), phys.expected(policy), atol=1e-5)
+    read_only = {
+        "policy": "/no/such.pt",
+        "rate_hz": 50.0,
+        "lockstep": False,
+        "diagnostics_period_s": 0.5,
+        "executor": "single",
+    }
+    for name, value in read_only.items():
+        (res,) = ros.set_parameters("balance", **{name: value})
+        assert not res.successful and "read-only" in res.reason, (name, res.reason)
+    assert ros.get_parameters("balance", "rate_hz", "lockstep") == [contract.CONTROL_RATE_HZ, True]
+    refused = {
+        "max_tilt_deg": (120.0, "max_tilt_deg must be in (0, 90] deg"),
+        "recover_periods": (0, "recover_periods must be >= 1"),
+        "stale_periods": (-1.0, "stale_periods must be a finite number > 0"),
+        "wall_timeout_s": (math.nan, "wall_timeout_s must be a finite number >= 0"),
+    }
+    for name, (value, why) in refused.items():
+        (res,) = ros.set_parameters("balance", **{name: value})
+        assert not res.successful and why in res.reason, (name, res.reason)
+    (res,) = ros.set_parameters("balance", max_tilt_deg=3)  # an INTEGER for a DOUBLE
+    assert not res.successful and "Wrong parameter type" in res.reason, res.reason
+    # Nothing refused changed anything: the 5 deg trunk still runs the policy.
+    np.testing.assert_allclose(phys.exchange(), phys.expected(policy), atol=1e-5)
+
+    start = len(phys.diagnostics)
+    (res,) = ros.set_parameters("balance", max_tilt_deg=3.0)
+    assert res.successful, res.reason
+    assert ros.get_parameters("balance", "max_tilt_deg") == [3.0]
+    np.testing.assert_allclose(phys.exchange(), NOMINAL, atol=1e-9)  # 5 deg > 3 deg: hold
+    phys.wait_diag(ros_util.ERROR, "trunk tilt 5.0 deg", start)
+    results = ros.set_parameters("balance", max_tilt_deg=35.0, recover_periods=3)
+    assert all(r.successful for r in results), [r.reason for r in results]
+    for _ in range(2):  # healthy again, but 3 periods to recover now
+        np.testing.assert_allclose(phys.exchange(), NOMINAL, atol=1e-9)
+    np.testing.assert_allclose(phys.exchange(), phys.expected(policy), atol=1e-5)
+    phys.assert_all_commands_safe()
+    rc, _, err = ros.processes[0].stop(signal.SIGINT)
+    assert rc == 0, err
+    assert "max_tilt_deg = 3.0 (applied)" in err
+
+
 @pytest.mark.parametrize("kind", ["corrupt", "missing"])
-def test_bad_policy_file_exits_with_one_line(ros_domain: int, tmp_path: Path, kind: str) -> None:
+def test_bad_policy_file_exits_with_one_line(ros, tmp_path: Path, kind: str) -> None:
     """A policy that cannot load -> exit code 2 and one clear stderr line, no traceback."""
     path = tmp_path / "bad.pt"
     if kind == "corrupt":
         path.write_bytes(b"PK\x03\x04 definitely not a torch archive" * 50)
-    line = _start_fails_with_one_line(f"policy:={path}")
+    line = _start_fails_with_one_line(ros, policy=path)
     assert line.startswith("balance: cannot start:")
     assert str(path) in line
     assert ("does not exist" if kind == "missing" else "not a readable TorchScript") in line
 
 
-def test_unknown_executor_exits_with_one_line(ros_domain: int) -> None:
+def test_unknown_executor_exits_with_one_line(ros) -> None:
     """executor:=bogus -> exit code 2 and one line naming the choices."""
-    line = _start_fails_with_one_line("executor:=bogus")
+    line = _start_fails_with_one_line(ros, executor="bogus")
     assert "executor must be one of events, single" in line and "'bogus'" in line
 
 
-def _start_fails_with_one_line(param: str) -> str:
-    """Start the node with ``-p param``; assert exit code 2 and one stderr line; return it."""
-    proc = subprocess.run(
-        [sys.executable, "-m", MODULE, "--ros-args", "-p", param],
-        capture_output=True,
-        text=True,
-        timeout=30,
-        env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])},
-    )
-    assert proc.returncode == 2
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
+@pytest.mark.parametrize(
+    ("param", "why"),
+    [
+        ({"max_tilt_deg": 35}, "expecting type 'DOUBLE'"),  # typed: 35 is an INTEGER
+        ({"recover_periods": 0}, "recover_periods must be >= 1, got 0"),
+        ({"rate_hz": 0.0}, "rate_hz must be a finite number > 0, got 0.0"),
+    ],
+)
+def test_bad_parameter_at_start_exits_with_one_line(ros, param: dict, why: str) -> None:
+    """A start value of the wrong type or refused by the check -> exit code 2, one line."""
+    line = _start_fails_with_one_line(ros, **param)
+    assert line.startswith("balance: cannot start:") and why in line, line
+
+
+def _start_fails_with_one_line(ros, **params: object) -> str:
+    """Start the node with ``params``; assert exit code 2 and one stderr line; return it."""
+    proc = ros.start(MODULE, **params)
+    assert proc.wait(timeout=30) == 2, proc.tail()
+    err = proc.stop().stderr
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
     return lines[0]
