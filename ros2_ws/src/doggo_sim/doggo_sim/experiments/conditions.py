@@ -13,6 +13,13 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+# The paper's Table 4, which the named conditions are fitted to; its home is paper_data.
+from doggo_sim.experiments.paper_data import (  # noqa: F401  (re-exported)
+    PAPER_TABLE4,
+    PAPER_TABLE4_ETA,
+    PaperTiltRow,
+)
+
 #: The 18 conditions of the paper's Table 1.
 PAPER_DELTAS = (50.0, 80.0, 100.0, 120.0, 160.0, 200.0)
 PAPER_EPSILONS = (45.0, 90.0, 120.0)
@@ -35,35 +42,6 @@ class Condition:
         """What identifies the bench motion (for pairing runs of one condition)."""
         return (self.delta_deg_s, self.epsilon_deg, self.amplitude_m)
 
-
-@dataclass(frozen=True)
-class PaperTiltRow:
-    """min / mean / max theta_z [deg] of one group in one of the paper's tables."""
-
-    min_deg: float
-    mean_deg: float
-    max_deg: float
-
-
-#: The paper's Table 4 (real world): PF, CG and EG tilt rows per motor period.
-PAPER_TABLE4: dict[str, dict[str, PaperTiltRow]] = {
-    "real10": {
-        "PF": PaperTiltRow(0.34, 4.54, 8.56),
-        "CG": PaperTiltRow(0.25, 5.12, 10.37),
-        "EG": PaperTiltRow(0.06, 1.73, 4.01),
-    },
-    "real20": {
-        "PF": PaperTiltRow(0.17, 4.94, 9.96),
-        "CG": PaperTiltRow(0.04, 5.45, 11.43),
-        "EG": PaperTiltRow(0.04, 2.08, 4.46),
-    },
-}
-
-#: The paper's mean balance efficiencies (eta_PF, eta_CG) of its Table 4 [%].
-PAPER_TABLE4_ETA: dict[str, tuple[float, float]] = {
-    "real10": (61.89, 66.21),
-    "real20": (57.89, 61.83),
-}
 
 #: The named conditions (fitted by bench/fit_real_conditions.py to Table 4's PF rows).
 NAMED_CONDITIONS: dict[str, Condition] = {
