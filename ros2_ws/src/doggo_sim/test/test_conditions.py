@@ -6,13 +6,9 @@ import json
 
 import pytest
 
-from doggo_sim.experiments.conditions import (
-    NAMED_CONDITIONS,
-    PAPER_TABLE4,
-    Condition,
-    parse_conditions,
-)
+from doggo_sim.experiments.conditions import NAMED_CONDITIONS, Condition, parse_conditions
 from doggo_sim.experiments.evaluate import evaluate, main, results_json
+from doggo_sim.experiments.paper_data import PAPER_TABLE4
 
 
 def test_parse_named_and_numeric_conditions():
@@ -29,7 +25,7 @@ def test_parse_named_and_numeric_conditions():
 
 def test_named_condition_rows_carry_their_name_and_the_sim(tmp_path):
     out = tmp_path / "r.json"
-    assert main(["--conditions", "real10,100:90", "--groups", "PF", "--seconds", "1",
+    assert main(["--conditions", "real10,100:90", "--groups", "PF", "--duration-s", "1",
                  "--no-progress", "--json", str(out)]) == 0  # fmt: skip
     doc = json.loads(out.read_text())
     named, plain = doc["results"]

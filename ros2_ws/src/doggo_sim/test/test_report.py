@@ -52,7 +52,7 @@ def test_every_group_runs_and_gives_finite_numbers(files):
 def test_evaluate_cli_ramp_flags(files, tmp_path, capsys):
     policy, model = files
     out = tmp_path / "r.json"
-    argv = ["--groups", "CG,LEVEL", "--seconds", "1", "--workers", "1", "--no-progress"]
+    argv = ["--groups", "CG,LEVEL", "--duration-s", "1", "--workers", "1", "--no-progress"]
     argv += ["--disturbance", "ramp", "--ramp-rate", "5", "--json", str(out), "--series"]
     assert main(argv) == 0
     rows = json.loads(out.read_text())["results"]
@@ -65,7 +65,7 @@ def test_evaluate_cli_ramp_flags(files, tmp_path, capsys):
 def test_evaluate_cli_latency_steps(files, tmp_path):
     """--latency-steps delays what the controller sees: the same controller does worse."""
     out = tmp_path / "lat.json"
-    base = ["--groups", "LEVEL", "--seconds", "3", "--workers", "1", "--no-progress"]
+    base = ["--groups", "LEVEL", "--duration-s", "3", "--workers", "1", "--no-progress"]
     etas = []
     for k in ("0", "3"):
         assert main([*base, "--latency-steps", k, "--json", str(out)]) == 0
@@ -77,9 +77,11 @@ def test_evaluate_cli_latency_steps(files, tmp_path):
 def test_report_contains_every_table_and_figure(files, tmp_path):
     policy, model = files
     out = tmp_path / "rep"
-    doc = report.build(
-        out, seconds=1.0, policy=policy, quick=True, workers=1, progress=False, ref19_model=model
-    )
+    argv = ["--out-dir", str(out), "--duration-s", "1", "--quick", "--policy", policy]
+    argv += ["--ref19-model", model, "--workers", "1", "--no-progress"]
+    assert report.main(argv) == 0
+    doc = json.loads((out / "report.json").read_text())
+    assert doc["settings"]["seconds"] == 1.0 and doc["settings"]["quick"]
     for name in report.TABLE_FILES:
         for ext in ("csv", "json", "md"):
             assert (out / f"{name}.{ext}").stat().st_size > 0, name
@@ -94,6 +96,48 @@ def test_report_contains_every_table_and_figure(files, tmp_path):
     assert row[t1["columns"].index("eps90_EG")] is not None
     assert set(doc["group_means"]) == set(GROUPS)
     assert len(json.loads((out / "runs.json").read_text())["results"]) == doc["settings"]["runs"]
+    # Under each table that compares controllers: the best one by that table's numbers.
+    for name in ("table1_mean_tilts", "table2L_eta_LEVEL", "table4_real", "table5_random"):
+        assert "\nbest" in (out / f"{name}.md").read_text(), name
+    assert summary.count("\nbest") == 6
+    assert report.main([*argv, "--latency-steps", "8"]) == 2
+
+
+def test_best_line_names_the_best_mean_and_counts_its_wins():
+    from doggo_sim.experiments.report.verdicts import best_line
+
+    etas = {"EG": [80.0, 90.0, None], "LEVEL": [85.0, 88.0, 95.0], "REF19": [40.0, 50.0, 60.0]}
+    assert best_line(etas, "η_PF", True, "conditions") == (
+        "best (highest η_PF of EG, LEVEL, REF19): LEVEL (mean η_PF 89.3 %) at 2 of 3 conditions"
+    )
+    tilts = {"CG": [5.0, 6.0], "EG": [1.0, 2.5]}
+    assert best_line(tilts, "θz", False, "runs", " in the sim") == (
+        "best in the sim (lowest θz of CG, EG): EG (mean θz 1.75°) at 2 of 2 runs"
+    )
+    assert best_line({"EG": [None]}, "θz", False, "runs").endswith(": - (no numbers)")
+
+
+def test_report_runs_as_a_module_with_the_shared_flags():
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "doggo_sim.experiments.report", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    for flag in ("--out-dir", "--duration-s", "--seed", "--latency-steps", "--ray-address"):
+        assert flag in out
+    assert "--seconds" not in out
+
+
+def test_rig_table4_takes_named_conditions_only():
+    from doggo_sim.experiments.rig_table4 import named_conditions
+
+    assert named_conditions("real") == named_conditions("real10,REAL20") == ["real10", "real20"]
+    with pytest.raises(ValueError, match="named conditions only"):
+        named_conditions("real10,100:90")
 
 
 def test_local_and_ray_runs_agree(files):

@@ -1,6 +1,7 @@
 """``rig_table4``: the paper's Table 4 measured on the emulated rig.
 
-``ros2 run doggo_sim rig_table4 --json out.json [--policy PATH] [--conditions real10,real20]``
+``ros2 run doggo_sim rig_table4 --json out.json [--policy PATH] [--conditions real10,real20]
+[--log-dir DIR]``
 
 For each named condition it runs the rig's hardware path twice in real time, as the
 paper's real-world experiment ran the real robot: ``emulated_rig --condition NAME`` (the
@@ -34,7 +35,8 @@ from sensor_msgs.msg import Imu, JointState
 from doggo_policy import contract
 from doggo_policy.metrics import tilt_from_quaternion
 from doggo_policy.ros_util import CONTROL_QOS
-from doggo_sim.experiments.conditions import NAMED_CONDITIONS
+from doggo_sim import cli
+from doggo_sim.experiments.conditions import NAMED_CONDITIONS, parse_conditions
 
 WARMUP_S = 2.0  #: level bench, then the bench node's 1 s fade-in
 
@@ -153,18 +155,37 @@ def table(runs: dict[str, dict[str, dict]]) -> list[dict]:
     return rows
 
 
+def parser() -> argparse.ArgumentParser:
+    """The ``rig_table4`` command's flags (:mod:`doggo_sim.cli`'s convention)."""
+    ap = argparse.ArgumentParser(prog="rig_table4", description=__doc__.split("\n\n")[0])
+    cli.add_json(ap, required=True)
+    cli.add_policy(ap)
+    cli.add_conditions(ap, default="real10,real20")
+    ap.add_argument(
+        "--log-dir", type=Path, default=Path("rig_table4_logs"), help="the nodes' log files"
+    )
+    return ap
+
+
+def named_conditions(text: str) -> list[str]:
+    """The names of ``--conditions`` (ValueError unless every one is a named condition)."""
+    conds = parse_conditions(text)
+    unnamed = [f"{c.delta_deg_s:g}:{c.epsilon_deg:g}" for c in conds if c.name is None]
+    if unnamed:
+        raise ValueError(
+            f"the rig runs the named conditions only ({', '.join(NAMED_CONDITIONS)}), "
+            f"not {', '.join(unnamed)}"
+        )
+    return [c.name for c in conds]
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point ``rig_table4``."""
-    ap = argparse.ArgumentParser(prog="rig_table4", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--json", type=Path, required=True, help="write the rows here")
-    ap.add_argument("--policy", help="policy file for EG (default: the bundled one)")
-    ap.add_argument("--conditions", default="real10,real20")
-    ap.add_argument("--log-dir", type=Path, default=Path("rig_table4_logs"))
-    args = ap.parse_args(argv)
-    names = [c.strip() for c in args.conditions.split(",") if c.strip()]
-    bad = [c for c in names if c not in NAMED_CONDITIONS]
-    if bad or not names:
-        print(f"rig_table4: error: unknown condition(s) {bad}", file=sys.stderr)
+    args = parser().parse_args(argv)
+    try:
+        names = named_conditions(args.conditions)
+    except ValueError as exc:
+        print(f"rig_table4: error: {exc}", file=sys.stderr)
         return 2
     rclpy.init()
     try:

@@ -1,0 +1,98 @@
+"""Every run of the report, by experiment, and the experiments' fixed settings."""
+
+from __future__ import annotations
+
+import math
+
+from doggo_sim.experiments.conditions import NAMED_CONDITIONS, PAPER_CONDITIONS, PAPER_EPSILONS
+from doggo_sim.experiments.evaluate import GROUPS, RunSpec
+
+TABLE4_GROUPS = ("PF", "CG", "EG", "LEVEL")
+CONTROLLED = ("EG", "REF19", "LEVEL")
+#: The conditions of Tables 1-3 and of Fig. 10 in a ``--quick`` report.
+QUICK_CONDITIONS = ((100.0, 90.0), (50.0, 45.0))
+QUICK_ROBUST_CONDITIONS = ((100.0, 90.0),)
+#: Fig. 10: trunk mass and observed velocity / torque scaling against the baseline robot.
+ROBUST_VARIANTS: tuple[tuple[str, dict[str, float]], ...] = (
+    ("baseline", {}),
+    ("m=3 kg", {"trunk_mass_kg": 3.0}),
+    ("m=5 kg", {"trunk_mass_kg": 5.0}),
+    ("e_v=0.5", {"velocity_scale": 0.5}),
+    ("e_v=2", {"velocity_scale": 2.0}),
+    ("e_t=0.5", {"torque_scale": 0.5}),
+    ("e_t=2", {"torque_scale": 2.0}),
+)
+RAMP_RATES = (1.0, 5.0)
+RAMP_LIMIT_DEG = 45.0
+SMALL_TILT_EDGES = (0.0, 0.5, 1.0, 1.5, 3.0, 6.0, math.inf)
+
+
+def plan(
+    seconds: float,
+    seed: int,
+    policy: str | None,
+    quick: bool,
+    ref19_model: str | None = None,
+    latency_steps: int = 0,
+) -> dict[str, list[RunSpec]]:
+    """Every run of the report, by experiment (every controller sees its observations
+    ``latency_steps`` control periods late; LEVEL uses the gains tuned for that delay)."""
+    conds = list(QUICK_CONDITIONS) if quick else list(PAPER_CONDITIONS)
+    robust_conds = QUICK_ROBUST_CONDITIONS if quick else [(100.0, e) for e in PAPER_EPSILONS]
+
+    def spec(d: float, e: float, g: str, secs: float, **kw) -> RunSpec:
+        return RunSpec(
+            d,
+            e,
+            g,
+            seed,
+            secs,
+            policy=policy if g == "EG" else None,
+            ref19_model=ref19_model if g == "REF19" else None,
+            latency_steps=latency_steps,
+            **kw,
+        )
+
+    ramp = []
+    for rate in RAMP_RATES:
+        secs = RAMP_LIMIT_DEG / rate + 10.0
+        secs = min(secs, seconds) if quick else secs
+        ramp += [
+            spec(100.0, 90.0, g, secs, disturbance="ramp", ramp_rate_deg_s=rate, record_series=True)
+            for g in ("CG", *CONTROLLED)
+        ]
+    real = [
+        spec(
+            c.delta_deg_s,
+            c.epsilon_deg,
+            g,
+            min(seconds, 5.0) if quick else 2 * 360.0 / c.delta_deg_s,
+            amplitude_m=c.amplitude_m,
+            condition=c.name,
+        )
+        for c in NAMED_CONDITIONS.values()
+        for g in TABLE4_GROUPS
+    ]
+    return {
+        "table": [spec(d, e, g, seconds, record_series=True) for d, e in conds for g in GROUPS],
+        "robust": [
+            spec(d, e, g, seconds, **kw)
+            for _, kw in ROBUST_VARIANTS
+            if kw
+            for d, e in robust_conds
+            for g in CONTROLLED
+        ],
+        "ramp": ramp,
+        "random": [
+            spec(100.0, 90.0, g, seconds, disturbance="random", record_series=True) for g in GROUPS
+        ],
+        "real": real,
+    }
+
+
+def robust_name(s: RunSpec) -> str:
+    """The Fig. 10 variant a run belongs to."""
+    for name, kw in ROBUST_VARIANTS:
+        if kw and all(getattr(s, k) == v for k, v in kw.items()):
+            return name
+    return "baseline"
