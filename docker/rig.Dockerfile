@@ -1,6 +1,6 @@
 # arm64 rig image for the Raspberry Pi 4B: ROS 2 Jazzy from the official image (rclpy and the
 # message packages come from ROS itself: the PyPI ROS wheels are x86_64 only), the project's
-# pins where they apply, and torch 2.11.0 (see README "Rig"): the Pi 4's Cortex-A72 hit
+# pins where they apply, and torch 2.11.0 (see docs/hardware.md): the Pi 4's Cortex-A72 hit
 # "Illegal instruction" in torch 2.0, 2.4.0, 2.6.0 (torch.jit.script) and 2.10.0 (import);
 # 2.11 is fixed, and the balance node only needs torch.jit.load.
 #   docker buildx build --platform linux/arm64 -f docker/rig.Dockerfile -t doggo-rig .

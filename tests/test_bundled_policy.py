@@ -3,7 +3,7 @@
 Issue 4's acceptance: at delta = 100 deg/s, epsilon = 90 deg eta_PF >= 75 % and eta_CG >= 80 %
 (paper 70.54 / 78.53 %), and no fall in any condition of Table 1. The mission asks for better
 balance than the paper in every condition, so eta_PF and eta_CG are checked against the
-paper's Table 2 at each of the 18 (30 s runs, seed 0, the paper's 5 % noise, as in TRAINING.md).
+paper's Table 2 at each of the 18 (30 s runs, seed 0, the paper's 5 % noise, as in docs/training.md).
 """
 
 from __future__ import annotations

@@ -329,7 +329,7 @@ def test_emulated_rig_eta_matches_sim(ros_domain, tmp_path):
     assert rig["eta_pf_percent"] > 0.0, rig
     assert rig["mean_tilt_robot_deg"] < rig["mean_tilt_bench_deg"], rig
     # The bound was 3 pp. The bundled file on the anchored sim loses 1 pp between 0 and
-    # 2 periods of delay but falls at 3 (TRAINING.md), and the rig's delay is 2-3 periods,
+    # 2 periods of delay but falls at 3 (docs/training.md), and the rig's delay is 2-3 periods,
     # varying with the machine's load: in full-suite runs of 2026-12-16 the gap was 0.4-1.0 pp
     # four times and 3.4 / 3.9 pp twice. 5 pp until a delay-robust file restores the 3 pp bar.
     gap = sim["eta_pf_percent"] - rig["eta_pf_percent"]

@@ -1,5 +1,5 @@
-# Default SAC training config of the bundled policy (see README "Training" and
-# ros2_ws/src/doggo_policy/policies/TRAINING.md).
+# Default SAC training config of the bundled policy (see docs/training.md and
+# docs/experiments.md).
 seed: 0
 total_steps: 45000
 env:
@@ -15,7 +15,7 @@ env:
   drift_weight: 2.0
   # Leg swing off the stand pose (rad^2, summed over the legs): levelling needs only the legs'
   # lengths; without this term SAC's policies swing them, shuffle their feet and walk off the
-  # bench in about two minutes (4 mm/s; TRAINING.md).
+  # bench in about two minutes (4 mm/s; docs/experiments.md).
   swing_weight: 20.0
   max_drift_m: 0.3
   curriculum: true
@@ -24,7 +24,7 @@ sac:
   actor_lr_scale: 0.1
   batch_size: 256
   # 0.8, not 0.99: with 0.99 the critic's action gradient drives the warm-started actor into a
-  # saturated posture within a few thousand updates (TRAINING.md); 0.8 degrades it far less.
+  # saturated posture within a few thousand updates (docs/experiments.md); 0.8 degrades it far less.
   gamma: 0.8
   learning_starts: 500
   ent_coef: auto_0.005

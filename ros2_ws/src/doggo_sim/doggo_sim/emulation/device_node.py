@@ -81,7 +81,7 @@ def _make_node(args: argparse.Namespace, shared: SharedRigState, context):
         from doggo_sim.emulation.sim_devices import odrive_rig
 
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)  # as odrive_node's own main does
-        # The bench run follows the stand check (README "The real rig", step 6), so the
+        # The bench run follows the stand check (docs/rig.md, step 6), so the
         # encoders were offset-calibrated earlier in this power cycle: a calibration here
         # would turn the legs under the robot standing on the platform, during imu_node's
         # gyro-bias estimate (which refuses a moving robot).

@@ -21,7 +21,7 @@ Every run of a condition uses the same disturbance seed, so PF, CG and EG see th
 motion; eta_PF of a run compares the robot with the bench of that same run (Eq. 11), eta_CG
 compares it with the CG run of the same condition and seed (Eq. 12).  Runs go to parallel
 processes (one per core by default).  Output: a table on stdout and, with ``--json``, the
-``{"results": [...]}`` document described in the README.
+``{"results": [...]}`` document described in docs/evaluation.md.
 """
 
 from __future__ import annotations

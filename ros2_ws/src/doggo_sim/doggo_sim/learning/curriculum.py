@@ -1,6 +1,6 @@
 """Automatic disturbance curriculum (paper Section 2.2) and domain randomisation settings.
 
-Schedule (documented in the README):
+Schedule (documented in docs/simulation.md):
 
 * A difficulty ``level`` in [0, 1] starts at ``start_level``.
 * Each episode draws its disturbance from the level: stroke amplitude
