@@ -1,0 +1,334 @@
+"""The bench firmware's state machine (``bench_due.ino``) on emulated steppers.
+
+No pty, no thread: :class:`DueFirmware` answers decoded commands, runs the control step
+with the firmware's motion law (:mod:`bench_driver.motion`) and builds TELEMETRY;
+:class:`~bench_driver.due_emulator.DueEmulator` calls it from its firmware thread.
+
+Homing and limit switches follow ``bench_due.ino`` (``homingStep``, ``controlStep``): the
+emulated homing takes ``homing_time_s``; a lower switch that does not release after the
+back-off (broken NC wire) or a triggered upper switch fails it (HOMING_FAILED +
+LIMIT_SWITCH) when the firmware's back-off / first seek would have; while homed a switch hit
+in its direction, or a stroke beyond the soft limit + margin, latches a fault.
+
+While the loop spins in a hung USB write (:mod:`bench_driver.due_usb`) the firmware loop
+stops (no commands read, no telemetry, no control step); the step ISR keeps the last rates
+until its stall guard (``timing.control_stall_ms``) brakes at ``a_estop``, and the watchdog
+(``timing.watchdog_ms``, quantised to 1/256 s as ``cores/arduino/watchdog.cpp``
+``watchdogEnable`` does) resets the board: UNHOMED, configuration cleared
+(:meth:`DueFirmware.stalled_isr`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from bench_driver import protocol as proto
+from bench_driver.due_sample import REST_SAMPLE, BenchSample, MeasureFn
+from bench_driver.motion import AxisLimits, AxisTracker, SetpointFollower
+from bench_driver.profiles import MODES, STROKE_LIMIT_M
+
+
+def watchdog_period_s(timeout_ms: int) -> float:
+    """The period ``watchdogEnable(timeout_ms)`` sets (ArduinoCore-sam
+    ``cores/arduino/watchdog.cpp``): counts of 128 slow-clock cycles (1/256 s), 1..0xFFF."""
+    counts = min(max(timeout_ms * 256 // 1000, 1), 0xFFF)
+    return counts / 256.0
+
+
+@dataclass
+class FirmwareSettings:
+    """The emulated firmware's timing [s], identity and motion limits (settable as it runs)."""
+
+    homing_time_s: float = 0.3  #: the emulated homing's duration
+    comm_timeout_s: float = proto.TIMING["comm_timeout_ms"] * 1e-3
+    control_stall_s: float = proto.TIMING["control_stall_ms"] * 1e-3
+    watchdog_s: float = watchdog_period_s(proto.TIMING["watchdog_ms"])
+    firmware_version: tuple[int, int, int] = (1, 0, 0)
+    protocol_version: int = proto.PROTOCOL_VERSION
+    limits: AxisLimits = field(default_factory=AxisLimits)
+
+
+class DueFirmware:
+    """``bench_due.ino``: command handling, the control step, homing, limits and telemetry."""
+
+    def __init__(self, measure: MeasureFn, settings: FirmwareSettings, homed: bool = False) -> None:
+        self.measure = measure
+        self.settings = settings
+        self.lower_broken: set[int] = set()  #: axes whose lower switch reads triggered
+        self.upper_triggered: set[int] = set()  #: axes whose upper switch reads triggered
+        self.stall_stop_s: float | None = None  #: last hang: seconds until the steppers rested
+        self.axes = [AxisTracker(settings.limits) for _ in range(3)]
+        self._handlers: dict[str, Callable[[proto.Message, float], bytes | None]] = {
+            "HELLO": self._on_hello,
+            "HEARTBEAT": self._on_heartbeat,
+            "SETPOINT": self._on_setpoint,
+            "SET_PROFILE": self._on_set_profile,
+            "STOP": self._on_stop,
+            "HOME": self._on_home,
+            "START": self._on_start,
+        }
+        self.reset(homed)
+
+    def reset(self, homed: bool = False) -> None:
+        """Power-on / watchdog reset of the firmware state (``homed``: a test shortcut at
+        start-up); the actuators stay where they are."""
+        for ax in self.axes:
+            ax.vel = ax.acc = 0.0
+        self.followers = [SetpointFollower() for _ in range(3)]
+        self._stall_latched = False
+        self.state = proto.STATE["IDLE"] if homed else proto.STATE["UNHOMED"]
+        self.homed = homed
+        self.faults = 0
+        self.profile_set = False
+        self.profile: dict = {}
+        self.clamped = False
+        self.last_setpoint_seq = 0
+        self.setpoints_received = 0
+        self.setpoints_rejected = 0
+        self.decoder = proto.StreamDecoder()
+        self._unknown = 0
+        self._seq = 0
+        self._homing_until = 0.0
+        self._homing_check = 0.0
+        self._last_feed = 0.0
+        self._last_rx = 0.0
+        self.sample: BenchSample = REST_SAMPLE
+
+    @property
+    def rx_bad_frames(self) -> int:
+        """Bad frames the Due has seen (CRC, truncated, length, unknown id)."""
+        return self.decoder.stats.bad_frames() + self._unknown
+
+    # ------------------------------------------------------------------ commands
+    def on_frame(self, fr: proto.Frame, now: float) -> tuple[proto.Message | None, bytes | None]:
+        """One received frame: the message it holds (None: an unknown id) and the reply."""
+        self._last_rx = now
+        msg = proto.decode_frame(fr)
+        if msg is None:
+            self._unknown += 1
+            return None, self._nack(fr.msg_id, fr.seq, "UNKNOWN_MSG")
+        handler = self._handlers.get(msg.name)
+        return msg, handler(msg, now) if handler is not None else None
+
+    def _next_seq(self) -> int:
+        self._seq = (self._seq + 1) & 0xFF
+        return self._seq
+
+    def _ack(self, msg: proto.Message) -> bytes:
+        return proto.encode(
+            "ACK", self._next_seq(), acked_id=proto.MSG[msg.name], acked_seq=msg.seq
+        )
+
+    def _nack(self, msg_id: int, seq: int, error: str) -> bytes:
+        return proto.encode(
+            "NACK", self._next_seq(), acked_id=msg_id, acked_seq=seq, error=proto.ERROR[error]
+        )
+
+    def _on_hello(self, msg: proto.Message, now: float) -> bytes:
+        if msg.fields["protocol_version"] != self.settings.protocol_version:
+            return self._nack(proto.MSG[msg.name], msg.seq, "BAD_VERSION")
+        return proto.encode(
+            "HELLO_REPLY",
+            self._next_seq(),
+            protocol_version=self.settings.protocol_version,
+            firmware_version=self.settings.firmware_version,
+            stroke_limit_m=self.settings.limits.stroke_limit,
+            v_max_m_s=self.settings.limits.v_max,
+            a_max_m_s2=self.settings.limits.a_max,
+        )
+
+    def _on_heartbeat(self, msg: proto.Message, now: float) -> None:
+        self._last_feed = now
+
+    def _on_setpoint(self, msg: proto.Message, now: float) -> None:
+        if self.state != proto.STATE["RUNNING"]:
+            self.setpoints_rejected += 1
+            return
+        f = msg.fields
+        self._last_feed = now
+        self.setpoints_received += 1
+        self.last_setpoint_seq = msg.seq
+        for k in range(3):
+            v = f["stroke_m"][k]
+            if not math.isfinite(v):
+                self.setpoints_rejected += 1
+                return
+            if abs(v) > self.settings.limits.stroke_limit:
+                self.clamped = True
+            self.followers[k].update(v, f["host_time_us"], now)
+
+    def _on_set_profile(self, msg: proto.Message, now: float) -> bytes:
+        f = msg.fields
+        vals = [v for k, v in f.items() if k not in ("mode", "seed")]
+        ok = (
+            f["mode"] < len(MODES)
+            and all(math.isfinite(v) for v in vals)
+            and 0.0 <= f["amplitude_m"] <= STROKE_LIMIT_M + 1e-6
+            and f["noise_m"] >= 0.0
+        )
+        if not ok:
+            return self._nack(proto.MSG[msg.name], msg.seq, "OUT_OF_RANGE")
+        self.profile, self.profile_set = dict(f), True
+        return self._ack(msg)
+
+    def _on_stop(self, msg: proto.Message, now: float) -> bytes:
+        S = proto.STATE
+        if self.state == S["RUNNING"]:
+            self.state = S["STOPPING"]
+        elif self.state == S["HOMING"]:
+            self.state, self.homed = S["STOPPING"], False
+        for fo in self.followers:
+            fo.reset()
+        return self._ack(msg)
+
+    def _on_home(self, msg: proto.Message, now: float) -> bytes:
+        S = proto.STATE
+        if self.state in (S["RUNNING"], S["STOPPING"]):
+            return self._nack(proto.MSG[msg.name], msg.seq, "BUSY")
+        self.state, self.homed, self.faults = S["HOMING"], False, 0
+        self._homing_until = now + self.settings.homing_time_s
+        # The firmware's back-off (or first seek) takes HOME_BACKOFF_M at the fast speed.
+        backoff_s = proto.TRAVEL["home_backoff_m"] / proto.LIMITS["homing_fast_m_s"]
+        self._homing_check = now + min(backoff_s, self.settings.homing_time_s)
+        return self._ack(msg)
+
+    def _on_start(self, msg: proto.Message, now: float) -> bytes:
+        S = proto.STATE
+        if self.state == S["FAULT"]:
+            return self._nack(proto.MSG[msg.name], msg.seq, "FAULT_LATCHED")
+        if not self.homed:
+            return self._nack(proto.MSG[msg.name], msg.seq, "NOT_HOMED")
+        if self.state in (S["HOMING"], S["STOPPING"]):
+            return self._nack(proto.MSG[msg.name], msg.seq, "BUSY")
+        self.state = S["RUNNING"]
+        self.faults &= ~proto.FAULT["COMM_TIMEOUT"]
+        self._last_feed = now
+        for fo in self.followers:
+            fo.reset()
+        return self._ack(msg)
+
+    # ------------------------------------------------------------------ motion
+    def measure_now(self, t: float) -> None:
+        """The strokes, velocities and Gyro B after this physics step."""
+        pos = [ax.pos for ax in self.axes]
+        vel = [ax.vel for ax in self.axes]
+        acc = [ax.acc for ax in self.axes]
+        self.sample = self.measure(t, pos, vel, acc)
+
+    def stalled_isr(self, t: float, dt: float, blocked_since: float) -> bool:
+        """The loop spins in UDD_Send since ``blocked_since``: the step ISR alone runs; True
+        when the watchdog fires (the caller resets the board)."""
+        stalled = t - blocked_since > self.settings.control_stall_s
+        self._stall_latched = self._stall_latched or stalled
+        for ax in self.axes:
+            if self._stall_latched:
+                ax.stop(dt, emergency=True)  # stall guard: brake at a_estop
+            else:
+                ax.coast(dt)  # the last step rate
+        rest = all(ax.vel == 0.0 for ax in self.axes)
+        if self._stall_latched and rest and self.stall_stop_s is None:
+            self.stall_stop_s = t + dt - blocked_since
+        return t - blocked_since > self.settings.watchdog_s
+
+    def control_step(self, t: float, dt: float) -> None:
+        """The firmware's control step (bench_due.ino controlStep)."""
+        S = proto.STATE
+        if self._stall_latched:
+            self._latch(proto.FAULT["CONTROL_STALL"])
+            self._stall_latched = not all([ax.stop(dt, emergency=True) for ax in self.axes])
+            return
+        if self.homed and self.state != S["FAULT"]:
+            fault = self._limit_fault()
+            if fault:
+                self._latch(fault)
+        if self.state == S["RUNNING"] and t - self._last_feed > self.settings.comm_timeout_s:
+            self.state = S["STOPPING"]
+            self.faults |= proto.FAULT["COMM_TIMEOUT"]
+            for fo in self.followers:
+                fo.reset()
+        if self.state == S["RUNNING"]:
+            for ax, fo in zip(self.axes, self.followers, strict=True):
+                if fo.value is None:
+                    ax.stop(dt)
+                else:
+                    target, v_ff = fo.target(t)
+                    ax.track(target, v_ff, dt)
+        elif self.state == S["STOPPING"]:
+            if all([ax.stop(dt) for ax in self.axes]):
+                self.state = S["IDLE"] if self.homed else S["UNHOMED"]
+        elif self.state == S["HOMING"]:
+            self._homing(t)
+        else:
+            for ax in self.axes:
+                ax.stop(dt, emergency=self.state == S["FAULT"])
+
+    def _homing(self, t: float) -> None:
+        """Timed homing with the firmware's switch checks (homingStep)."""
+        if t >= self._homing_check and (self.lower_broken or self.upper_triggered):
+            self.faults |= proto.FAULT["HOMING_FAILED"] | proto.FAULT["LIMIT_SWITCH"]
+            self.state = proto.STATE["FAULT"]
+            for ax in self.axes:
+                ax.vel = ax.acc = 0.0
+        elif t >= self._homing_until:
+            for ax in self.axes:
+                ax.pos, ax.vel, ax.acc = 0.0, 0.0, 0.0
+            self.homed, self.state = True, proto.STATE["IDLE"]
+
+    def _limit_fault(self) -> int:
+        """A switch hit in the direction of motion, or a stroke past the soft limit."""
+        tr = proto.TRAVEL
+        for k, ax in enumerate(self.axes):
+            low = k in self.lower_broken or ax.pos <= -tr["lower_switch_m"]
+            high = k in self.upper_triggered or ax.pos >= tr["upper_switch_m"]
+            if (low and ax.vel < 0.0) or (high and ax.vel > 0.0):
+                return proto.FAULT["LIMIT_SWITCH"]
+            if abs(ax.pos) > self.settings.limits.stroke_limit + tr["soft_limit_margin_m"]:
+                return proto.FAULT["SOFT_LIMIT"]
+        return 0
+
+    def _latch(self, bit: int) -> None:
+        """bench_due.ino latchFault: fault bit, FAULT, the stream forgotten."""
+        self.faults |= bit
+        self.state = proto.STATE["FAULT"]
+        for fo in self.followers:
+            fo.reset()
+
+    # ------------------------------------------------------------------ telemetry
+    def _status_bits(self, now: float) -> int:
+        S, B = proto.STATE, proto.STATUS
+        bits = B["IMU_OK"]
+        if self.homed:
+            bits |= B["HOMED"]
+        if self.state == S["HOMING"]:
+            bits |= B["HOMING"]
+        if self.state == S["RUNNING"]:
+            bits |= B["RUNNING"]
+        if self.state == S["STOPPING"]:
+            bits |= B["STOPPING"]
+        if now - self._last_rx < self.settings.comm_timeout_s:
+            bits |= B["COMM_OK"]
+        if self.clamped:
+            bits |= B["SETPOINT_CLAMPED"]
+        if self.profile_set:
+            bits |= B["PROFILE_SET"]
+        return bits
+
+    def telemetry_frame(self, now: float) -> bytes:
+        """The TELEMETRY frame at ``now`` (clears the clamped flag, as the firmware does)."""
+        s = self.sample
+        fields = {
+            "due_time_us": int(now * 1e6) & 0xFFFFFFFF,
+            "position_m": s.position_m,
+            "velocity_m_s": s.velocity_m_s,
+            "accel_raw": proto.accel_to_raw(s.accel_m_s2),
+            "gyro_raw": proto.gyro_to_raw(s.gyro_rad_s),
+            "state": self.state,
+            "status": self._status_bits(now),
+            "faults": self.faults,
+            "rx_bad_frames": min(self.rx_bad_frames, 0xFFFF),
+            "last_setpoint_seq": self.last_setpoint_seq,
+        }
+        self.clamped = False
+        return proto.encode("TELEMETRY", self._next_seq(), fields)
