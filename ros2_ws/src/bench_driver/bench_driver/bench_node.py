@@ -120,6 +120,41 @@ class BenchNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("bench_node", **kwargs)  # type: ignore[arg-type]
+        self._declare_parameters()
+        try:
+            baud, rate = self._read_startup_parameters()
+        except ValueError:
+            super().destroy_node()  # nothing was opened; main() reports the reason
+            raise
+        gp = self.get_parameter
+        self._var_orient = float(gp("orientation_stddev_rad").value) ** 2
+        self._var_gyro = float(gp("gyro_stddev_rad_s").value) ** 2
+        self._var_accel = float(gp("accel_stddev_m_s2").value) ** 2
+        self.gen = SetpointGenerator(self.cfg, float(gp("fade_s").value))
+        self._lock = threading.Lock()
+        self._profile_t0: float | None = None
+
+        self.emulator = None
+        port = str(gp("port").value)
+        if bool(gp("emulate").value):
+            port = self._start_emulator()
+
+        self.pub_js = self.create_publisher(
+            JointState, contract.topic("bench_joint_states"), CONTROL_QOS
+        )
+        self.pub_imu = self.create_publisher(Imu, contract.topic("bench_imu"), CONTROL_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
+        self.link = self._make_link(port, baud)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_service(Trigger, "~/home", self._srv("HOME"))
+        self.create_service(Trigger, "~/stop", self._srv("STOP"))
+        self.create_service(Trigger, "~/start", self._srv("START"))
+        self.create_timer(1.0 / rate, self._on_setpoint_timer)
+        self.create_timer(float(gp("diagnostics_period_s").value), self._on_diagnostics)
+        self.link.start()
+
+    def _declare_parameters(self) -> None:
+        """Every parameter of the node, with its default."""
         d = profiles.ProfileConfig()
         declare = self.declare_parameter
         declare(
@@ -147,45 +182,37 @@ class BenchNode(Node):
         declare("accel_stddev_m_s2", 0.03)
         declare("emulator_homing_s", 0.5)
 
+    def _read_startup_parameters(self) -> tuple[int, float]:
+        """Validate the baud rate, the setpoint rate, the geometry and the profile (sets
+        ``geometry`` and ``cfg``); ValueError names what is wrong."""
         gp = self.get_parameter
-        try:
-            baud = check_baud(int(gp("baud").value))  # never 1200: erases the Due
-            rate = float(gp("setpoint_rate_hz").value)
-            if not 1.0 <= rate <= 500.0:
-                raise ValueError(f"setpoint_rate_hz must be in [1, 500], got {rate}")
-            self.geometry = profiles.BenchGeometry(hinge_radius_m=float(gp("hinge_radius_m").value))
-            self.cfg = self._profile_from(
-                {p: gp(p).value for p in PROFILE_PARAMS},
-                profiles.ProfileConfig(geometry=self.geometry),
-            )
-        except ValueError:
-            super().destroy_node()  # nothing was opened; main() reports the reason
-            raise
-        self._var_orient = float(gp("orientation_stddev_rad").value) ** 2
-        self._var_gyro = float(gp("gyro_stddev_rad_s").value) ** 2
-        self._var_accel = float(gp("accel_stddev_m_s2").value) ** 2
-        self.gen = SetpointGenerator(self.cfg, float(gp("fade_s").value))
-        self._lock = threading.Lock()
-        self._profile_t0: float | None = None
-
-        self.emulator = None
-        port = str(gp("port").value)
-        if bool(gp("emulate").value):
-            from bench_driver.due_emulator import DueEmulator, KinematicBench
-
-            self.emulator = DueEmulator(
-                KinematicBench(self.geometry), homing_time_s=float(gp("emulator_homing_s").value)
-            ).start()
-            port = self.emulator.port
-            self.get_logger().info(f"emulate: using the in-process Due emulator at {port}")
-
-        self.pub_js = self.create_publisher(
-            JointState, contract.topic("bench_joint_states"), CONTROL_QOS
+        baud = check_baud(int(gp("baud").value))  # never 1200: erases the Due
+        rate = float(gp("setpoint_rate_hz").value)
+        if not 1.0 <= rate <= 500.0:
+            raise ValueError(f"setpoint_rate_hz must be in [1, 500], got {rate}")
+        self.geometry = profiles.BenchGeometry(hinge_radius_m=float(gp("hinge_radius_m").value))
+        self.cfg = self._profile_from(
+            {p: gp(p).value for p in PROFILE_PARAMS},
+            profiles.ProfileConfig(geometry=self.geometry),
         )
-        self.pub_imu = self.create_publisher(Imu, contract.topic("bench_imu"), CONTROL_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
+        return baud, rate
 
-        self.link = BenchLink(
+    def _start_emulator(self) -> str:
+        """Start the in-process Due emulator (``emulate:=true``); returns its port."""
+        from bench_driver.due_emulator import DueEmulator, KinematicBench
+
+        self.emulator = DueEmulator(
+            KinematicBench(self.geometry),
+            homing_time_s=float(self.get_parameter("emulator_homing_s").value),
+        ).start()
+        port = self.emulator.port
+        self.get_logger().info(f"emulate: using the in-process Due emulator at {port}")
+        return port
+
+    def _make_link(self, port: str, baud: int) -> BenchLink:
+        """The Due link with the parameters' reconnect and telemetry settings (not started)."""
+        gp = self.get_parameter
+        link = BenchLink(
             port,
             baud,
             profile=self.cfg,
@@ -196,14 +223,8 @@ class BenchNode(Node):
             reconnect_period_s=float(gp("reconnect_period_s").value),
             telemetry_timeout_s=float(gp("telemetry_timeout_s").value),
         )
-        self.link.want_running = bool(gp("auto_start").value)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_service(Trigger, "~/home", self._srv("HOME"))
-        self.create_service(Trigger, "~/stop", self._srv("STOP"))
-        self.create_service(Trigger, "~/start", self._srv("START"))
-        self.create_timer(1.0 / rate, self._on_setpoint_timer)
-        self.create_timer(float(gp("diagnostics_period_s").value), self._on_diagnostics)
-        self.link.start()
+        link.want_running = bool(gp("auto_start").value)
+        return link
 
     def _on_link_event(self, message: str) -> None:
         # One call site per severity: rclpy refuses a call site whose severity changes.
