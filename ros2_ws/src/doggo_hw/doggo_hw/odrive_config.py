@@ -199,20 +199,8 @@ def _parse_axis(joint: str, raw: object) -> AxisConfig:
     )
 
 
-def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
-    """Validate a loaded YAML document (top-level key ``odrive``) into an ODriveConfig."""
-    if not isinstance(data, Mapping) or _TOP_KEY not in data:
-        raise ConfigError(f"the configuration needs a top-level '{_TOP_KEY}:' mapping")
-    raw = data[_TOP_KEY]
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"'{_TOP_KEY}' must be a mapping")
-    where = _TOP_KEY
-    defaults = ODriveConfig(axes=())
-    known = set(ODriveConfig.__dataclass_fields__) - {"axes"} | {"joints"}
-    unknown = set(raw) - known
-    if unknown:
-        raise ConfigError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
-
+def _parse_joints(raw: Mapping[str, Any], where: str) -> tuple[AxisConfig, ...]:
+    """``joints``: every contract joint mapped, each to its own board axis."""
     joints = raw.get("joints")
     if not isinstance(joints, Mapping):
         raise ConfigError(f"{where}.joints: expected a mapping joint name -> axis settings")
@@ -234,7 +222,11 @@ def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
                 f"axis{ax.axis}"
             )
         seen[key] = ax.joint
+    return axes
 
+
+def _parse_modes(raw: Mapping[str, Any], defaults: ODriveConfig, where: str) -> tuple[int, int]:
+    """``control_mode`` (position control only) and ``input_mode`` (passthrough or filter)."""
     control_mode = raw.get("control_mode", defaults.control_mode)
     if control_mode != CONTROL_MODE_POSITION_CONTROL:
         raise ConfigError(
@@ -247,6 +239,13 @@ def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
             f"{where}.input_mode: must be PASSTHROUGH ({INPUT_MODE_PASSTHROUGH}) or "
             f"POS_FILTER ({INPUT_MODE_POS_FILTER}), got {input_mode!r}"
         )
+    return int(control_mode), int(input_mode)
+
+
+def _parse_limits(
+    raw: Mapping[str, Any], defaults: ODriveConfig, where: str
+) -> tuple[float, str, float, bool]:
+    """``current_limit_a``, ``hold_mode``, ``cycle_rate_hz`` and ``serials_are_placeholders``."""
     current = _positive(raw, "current_limit_a", defaults.current_limit_a, where)
     if current > MAX_CURRENT_LIMIT_A:
         raise ConfigError(f"{where}.current_limit_a: {current} A exceeds {MAX_CURRENT_LIMIT_A} A")
@@ -259,6 +258,25 @@ def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
     placeholders = raw.get("serials_are_placeholders", False)
     if not isinstance(placeholders, bool):
         raise ConfigError(f"{where}.serials_are_placeholders: expected true/false")
+    return current, str(hold_mode), cycle, placeholders
+
+
+def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
+    """Validate a loaded YAML document (top-level key ``odrive``) into an ODriveConfig."""
+    if not isinstance(data, Mapping) or _TOP_KEY not in data:
+        raise ConfigError(f"the configuration needs a top-level '{_TOP_KEY}:' mapping")
+    raw = data[_TOP_KEY]
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"'{_TOP_KEY}' must be a mapping")
+    where = _TOP_KEY
+    defaults = ODriveConfig(axes=())
+    known = set(ODriveConfig.__dataclass_fields__) - {"axes"} | {"joints"}
+    unknown = set(raw) - known
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
+    axes = _parse_joints(raw, where)
+    control_mode, input_mode = _parse_modes(raw, defaults, where)
+    current, hold_mode, cycle, placeholders = _parse_limits(raw, defaults, where)
 
     def pos(key: str) -> float:
         return _positive(raw, key, getattr(defaults, key), where)
@@ -268,8 +286,8 @@ def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
         command_timeout_s=pos("command_timeout_s"),
         idle_after_s=pos("idle_after_s"),
         watchdog_timeout_s=pos("watchdog_timeout_s"),
-        control_mode=int(control_mode),
-        input_mode=int(input_mode),
+        control_mode=control_mode,
+        input_mode=input_mode,
         current_limit_a=current,
         cycle_rate_hz=cycle,
         discovery_timeout_s=pos("discovery_timeout_s"),
@@ -277,7 +295,7 @@ def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
         arm_timeout_s=pos("arm_timeout_s"),
         error_check_period_s=pos("error_check_period_s"),
         calib_scan_distance_rad=pos("calib_scan_distance_rad"),
-        hold_mode=str(hold_mode),
+        hold_mode=hold_mode,
         serials_are_placeholders=placeholders,
     )
 

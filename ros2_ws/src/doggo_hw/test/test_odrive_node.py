@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import math
-import os
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -54,14 +52,6 @@ def test_command_parsing_by_name_rejects_missing_and_nan() -> None:
     assert targets is None
 
 
-def _child_env() -> dict[str, str]:
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(PKG), str(Path(contract.__file__).resolve().parents[1]), env.get("PYTHONPATH", "")]
-    )
-    return env
-
-
 def _fast_config(tmp_path: Path, **overrides: float) -> Path:
     doc = yaml.safe_load(default_config_path().read_text())
     doc["odrive"].update(FAST, **overrides)
@@ -78,103 +68,61 @@ def _spin_until(executor, pred, timeout: float, what: str) -> None:
         executor.spin_once(timeout_sec=0.02)
 
 
-def test_node_over_dds_follows_commands(ros_domain: int, tmp_path: Path) -> None:
+def test_node_over_dds_follows_commands(ros, tmp_path: Path) -> None:
     """``odrive_node`` (main(), emulate:=true) in its own process: commands in, states out."""
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
 
     from doggo_policy.ros_util import CONTROL_QOS
 
-    env = _child_env()
-    cmd = [
-        sys.executable,
-        "-m",
-        "doggo_hw.odrive_node",
-        "--ros-args",
-        "-p",
-        "emulate:=true",
-        "-p",
-        f"config:={_fast_config(tmp_path)}",
-    ]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        node = rclpy.create_node("odrive_node_test", context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        states: list[JointState] = []
-        diags: list[DiagnosticArray] = []
-        node.create_subscription(
-            JointState, contract.topic("joint_states"), states.append, CONTROL_QOS
+    proc = ros.start("doggo_hw.odrive_node", emulate=True, config=str(_fast_config(tmp_path)))
+    node = ros.node
+    states: list[JointState] = []
+    diags: list[DiagnosticArray] = []
+    node.create_subscription(JointState, contract.topic("joint_states"), states.append, CONTROL_QOS)
+    node.create_subscription(DiagnosticArray, contract.topic("diagnostics"), diags.append, 10)
+    pub = node.create_publisher(JointState, contract.topic("joint_commands"), CONTROL_QOS)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0 and bool(states), 20.0, "node up")
+    assert list(states[-1].name) == list(contract.JOINT_NAMES)
+    target = [0.4, -0.3, 0.2, -0.1, 0.0, 0.1, 0.3, -0.4]
+    names = list(contract.JOINT_NAMES)
+
+    def near() -> bool:
+        pub.publish(_msg(names, target))
+        pos = list(states[-1].position)
+        return (
+            all(math.isfinite(p) for p in pos)
+            and max(abs(p - t) for p, t in zip(pos, target, strict=True)) < 0.01
         )
-        node.create_subscription(DiagnosticArray, contract.topic("diagnostics"), diags.append, 10)
-        pub = node.create_publisher(JointState, contract.topic("joint_commands"), CONTROL_QOS)
-        _spin_until(ex, lambda: pub.get_subscription_count() > 0 and states, 20.0, "node up")
-        assert list(states[-1].name) == list(contract.JOINT_NAMES)
-        target = [0.4, -0.3, 0.2, -0.1, 0.0, 0.1, 0.3, -0.4]
-        names = list(contract.JOINT_NAMES)
 
-        def near() -> bool:
-            pub.publish(_msg(names, target))
-            pos = list(states[-1].position)
-            return (
-                all(math.isfinite(p) for p in pos)
-                and max(abs(p - t) for p, t in zip(pos, target, strict=True)) < 0.01
-            )
+    ros.spin_until(near, 15.0, "/joint_states to follow /joint_commands")
+    n_diag = len(diags)
 
-        _spin_until(ex, near, 15.0, "/joint_states to follow /joint_commands")
-        n_diag = len(diags)
+    def new_diagnostics() -> bool:
+        pub.publish(_msg(names, target))  # keep the boards active meanwhile
+        return len(diags) > n_diag
 
-        def new_diagnostics() -> bool:
-            pub.publish(_msg(names, target))  # keep the boards active meanwhile
-            return len(diags) > n_diag
-
-        _spin_until(ex, new_diagnostics, 3.0, "diagnostics")
-        boards = [s for s in diags[-1].status if "ODrive" in s.name]
-        assert len(boards) == 4
-        for st in boards:
-            values = {kv.key: kv.value for kv in st.values}
-            assert values["state"] == "active", values
-            assert float(values["cycle_rate_hz"]) > 0.0
-            print(f"{st.name}: {values['cycle_rate_hz']} Hz, io {values['io_time_ms']} ms")
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=ctx)
-        proc.send_signal(signal.SIGINT)
-        try:
-            out, _ = proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, _ = proc.communicate()
-    text = out.decode(errors="replace")
-    assert proc.returncode == 0, text
-    assert "emulated ODrive boards" in text
+    ros.spin_until(new_diagnostics, 3.0, "diagnostics")
+    boards = [s for s in diags[-1].status if "ODrive" in s.name]
+    assert len(boards) == 4
+    for st in boards:
+        values = {kv.key: kv.value for kv in st.values}
+        assert values["state"] == "active", values
+        assert float(values["cycle_rate_hz"]) > 0.0
+        print(f"{st.name}: {values['cycle_rate_hz']} Hz, io {values['io_time_ms']} ms")
+    returncode, out, err = proc.stop()
+    assert returncode == 0, err + out
+    assert "emulated ODrive boards" in err + out
 
 
 def test_clear_errors_service_with_injected_finder(ros_domain: int, tmp_path: Path) -> None:
     """create_node(finder) in-process: an injected fault shows in /diagnostics, then
     ~/clear_errors re-arms the board; destroy_node idles every axis."""
-    import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
     from doggo_hw.odrive_bridge import BoardState
-    from doggo_hw.odrive_config import load_config
-    from doggo_hw.odrive_emulator import EmulatedRig
-    from doggo_hw.odrive_node import create_node
 
-    path = _fast_config(tmp_path)
-    rig = EmulatedRig(load_config(path).boards())
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        node = create_node(
-            rig.finder, context=ctx, parameter_overrides=[Parameter("config", value=str(path))]
-        )
-        client_node = rclpy.create_node("clear_client", context=ctx)
+    with _node_on_emulated_rig(_fast_config(tmp_path)) as (rig, node, client_node, ctx):
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(client_node)
@@ -198,8 +146,6 @@ def test_clear_errors_service_with_injected_finder(ros_domain: int, tmp_path: Pa
             for b in rig.boards.values()
             for a in (0, 1)
         )
-    finally:
-        rclpy.shutdown(context=ctx)
 
 
 def test_clear_errors_does_not_stall_the_joint_states(ros_domain: int, tmp_path: Path) -> None:
@@ -208,25 +154,14 @@ def test_clear_errors_does_not_stall_the_joint_states(ros_domain: int, tmp_path:
     beside the state timer."""
     import threading
 
-    import rclpy
-    from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
     from doggo_hw.odrive_bridge import BoardState
-    from doggo_hw.odrive_config import load_config
-    from doggo_hw.odrive_emulator import EmulatedRig
-    from doggo_hw.odrive_node import create_node, make_executor
+    from doggo_hw.odrive_node import make_executor
 
     # A longer watchdog: the executor's threads share the interpreter with eight board threads.
     path = _fast_config(tmp_path, watchdog_timeout_s=2.0)
-    rig = EmulatedRig(load_config(path).boards())
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        node = create_node(
-            rig.finder, context=ctx, parameter_overrides=[Parameter("config", value=str(path))]
-        )
-        client_node = rclpy.create_node("clear_client", context=ctx)
+    with _node_on_emulated_rig(path) as (rig, node, client_node, ctx):
         stamps: list[float] = []
         client_node.create_subscription(
             JointState,
@@ -235,44 +170,42 @@ def test_clear_errors_does_not_stall_the_joint_states(ros_domain: int, tmp_path:
             10,
         )
         ex = make_executor(context=ctx)
-        ex.add_node(node)
-        ex.add_node(client_node)
-        spin = threading.Thread(target=ex.spin, daemon=True)
-        spin.start()
-        bridge = node.bridge
-        deadline = time.monotonic() + 30.0  # the offset calibration (3 s) on a loaded machine
-        while not all(s.state == BoardState.HOLD for s in bridge.status()):
-            assert time.monotonic() < deadline, "boards never armed"
-            time.sleep(0.05)
-        board = rig.boards[bridge.workers[2].serial]
-        board.inject_error(0, axis_error=enums.AXIS_ERROR_OVER_TEMP)
-        while bridge.status()[2].state != BoardState.FAULT:
-            assert time.monotonic() < deadline + 2.0, "no fault"
-            time.sleep(0.02)
-        board.stick_link()  # its clear will never complete: the service waits its 2 s
-        client = client_node.create_client(Trigger, "/odrive_node/clear_errors")
-        assert client.wait_for_service(timeout_sec=5.0)
-        t0 = time.monotonic()
-        future = client.call_async(Trigger.Request())
-        while not future.done():
-            assert time.monotonic() - t0 < 6.0, "no service reply"
-            time.sleep(0.02)
-        t1 = time.monotonic()
-        board.unstick_link()
-        assert t1 - t0 > 1.5, "the clear did not wait: the test does not exercise the stall"
-        assert not future.result().success
-        during = [t for t in stamps if t0 <= t <= t1]
-        gaps = np.diff([t0, *during, t1])
-        assert gaps.max() < 0.5, f"/joint_states stalled {gaps.max():.2f} s during the clear"
-    finally:
-        if "ex" in locals():
+        try:
+            ex.add_node(node)
+            ex.add_node(client_node)
+            spin = threading.Thread(target=ex.spin, daemon=True)
+            spin.start()
+            bridge = node.bridge
+            deadline = time.monotonic() + 30.0  # the offset calibration (3 s) on a loaded machine
+            while not all(s.state == BoardState.HOLD for s in bridge.status()):
+                assert time.monotonic() < deadline, "boards never armed"
+                time.sleep(0.05)
+            board = rig.boards[bridge.workers[2].serial]
+            board.inject_error(0, axis_error=enums.AXIS_ERROR_OVER_TEMP)
+            while bridge.status()[2].state != BoardState.FAULT:
+                assert time.monotonic() < deadline + 2.0, "no fault"
+                time.sleep(0.02)
+            board.stick_link()  # its clear will never complete: the service waits its 2 s
+            client = client_node.create_client(Trigger, "/odrive_node/clear_errors")
+            assert client.wait_for_service(timeout_sec=5.0)
+            t0 = time.monotonic()
+            future = client.call_async(Trigger.Request())
+            while not future.done():
+                assert time.monotonic() - t0 < 6.0, "no service reply"
+                time.sleep(0.02)
+            t1 = time.monotonic()
+            board.unstick_link()
+            assert t1 - t0 > 1.5, "the clear did not wait: the test does not exercise the stall"
+            assert not future.result().success
+            during = [t for t in stamps if t0 <= t <= t1]
+            gaps = np.diff([t0, *during, t1])
+            assert gaps.max() < 0.5, f"/joint_states stalled {gaps.max():.2f} s during the clear"
+        finally:
             ex.shutdown(timeout_sec=2.0)
-        if "node" in locals():
             node.destroy_node()
-        rclpy.shutdown(context=ctx)
 
 
-def test_node_without_boards_names_them_and_stops_cleanly(ros_domain: int, tmp_path: Path) -> None:
+def test_node_without_boards_names_them_and_stops_cleanly(ros, tmp_path: Path) -> None:
     """Fault 16: the real node (USB finder) with no board attached names the missing serials
     and what to check within a few seconds, keeps searching, and a SIGINT stops it with exit
     0 and no log after the context is gone."""
@@ -281,24 +214,16 @@ def test_node_without_boards_names_them_and_stops_cleanly(ros_domain: int, tmp_p
     doc["odrive"]["discovery_timeout_s"] = 1.0
     path = tmp_path / "odrive_real.yaml"
     path.write_text(yaml.safe_dump(doc))
-    cmd = [sys.executable, "-m", "doggo_hw.odrive_node", "--ros-args", "-p", f"config:={path}"]
-    log = tmp_path / "node.log"
-    with log.open("w") as out:
-        proc = subprocess.Popen(cmd, env=_child_env(), stdout=out, stderr=subprocess.STDOUT)
+    proc = ros.start("doggo_hw.odrive_node", config=str(path))
     t0 = time.monotonic()
-    try:
-        while "not found" not in log.read_text():
-            assert proc.poll() is None, log.read_text()
-            assert time.monotonic() - t0 < 10.0, "no missing-board message:\n" + log.read_text()
-            time.sleep(0.05)
-        found_after = time.monotonic() - t0
-        time.sleep(1.5)  # still searching
-        proc.send_signal(signal.SIGINT)
-        returncode = proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    text = log.read_text()
+    while "not found" not in proc.log():
+        assert proc.running, proc.log()
+        assert time.monotonic() - t0 < 10.0, "no missing-board message:\n" + proc.log()
+        time.sleep(0.05)
+    found_after = time.monotonic() - t0
+    time.sleep(1.5)  # still searching
+    returncode = proc.stop(signal.SIGINT).returncode
+    text = proc.log()
     lines = text.splitlines()
     print(f"missing-board message {found_after:.1f} s after start\n{text}")
     warning = next(ln for ln in lines if "not found" in ln)
