@@ -7,7 +7,8 @@ settings ``odrive_setup`` writes), evaluated every physics step.  What :meth:`jo
 returns is what the ODrive bridge reads: the encoder count, the PLL's delayed velocity and
 the controller's torque output at the read instant (gear ratio x 8.27 Iq / KV).  The platform is a dynamic
 body driven by stiff joint motors along the profile, so the robot feels its accelerations
-through the foot contacts.
+through the foot contacts.  Loading the bodies is :mod:`doggo_sim.physics.scene`'s job, the
+foot reads (stance, slip, contacts) :mod:`doggo_sim.physics.feet`'s.
 """
 
 from __future__ import annotations
@@ -15,10 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
-from functools import cache
 
 import numpy as np
 
@@ -29,13 +27,9 @@ from doggo_policy.kinematics import foot_position, motors_to_leg
 from doggo_policy.metrics import tilt_from_quaternion
 from doggo_sim.physics.actuator_model import EncoderModel, LinkActuator
 from doggo_sim.physics.bullet import bullet_client, client, pb
-from doggo_sim.physics.robot_model import (
-    BenchParams,
-    RobotParams,
-    bench_urdf,
-    knee_angles,
-    robot_urdf,
-)
+from doggo_sim.physics.feet import FootGeometry
+from doggo_sim.physics.robot_model import BenchParams, RobotParams, knee_angles
+from doggo_sim.physics.scene import foot_contact, load_scene
 
 
 @dataclass(frozen=True)
@@ -140,15 +134,6 @@ def _positions_velocities(states: list) -> tuple[np.ndarray, np.ndarray]:
     return arr[:, 0], arr[:, 1]
 
 
-@cache
-def _urdf_file(kind: str, params: RobotParams | BenchParams) -> str:
-    text = robot_urdf(params) if kind == "robot" else bench_urdf(params)  # type: ignore[arg-type]
-    fd, path = tempfile.mkstemp(prefix=f"doggo_{kind}_", suffix=".urdf")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    return path
-
-
 def _smoothstep(x: float) -> float:
     x = min(1.0, max(0.0, x))
     return x * x * (3.0 - 2.0 * x)
@@ -160,68 +145,16 @@ class DoggoWorld:
     def __init__(self, cfg: SimConfig | None = None, gui: bool = False) -> None:
         self.cfg = cfg or SimConfig()
         self._p = client(gui)
-        p = self._p
-        self._cid: int = p._client  #: raw client id for the hot path
-        p.setGravity(0, 0, -9.81)
-        p.setPhysicsEngineParameter(
-            fixedTimeStep=self.cfg.physics_dt,
-            numSolverIterations=self.cfg.solver_iterations,
-            numSubSteps=0,
-            enableConeFriction=1,
-            erp=self.cfg.constraint_erp,
-            contactERP=0.2,
-            frictionERP=0.2,
-        )
-        self.bench = p.loadURDF(_urdf_file("bench", self.cfg.bench), useFixedBase=True)
-        self.robot = p.loadURDF(
-            _urdf_file("robot", self.cfg.robot),
-            basePosition=(0, 0, 1.0),
-            flags=pb.URDF_USE_INERTIA_FROM_FILE,
-        )
-        names = {
-            p.getJointInfo(self.robot, j)[1].decode(): j for j in range(p.getNumJoints(self.robot))
-        }
-        self.motor_ids = [names[n] for n in contract.JOINT_NAMES]
-        self.knee_ids = [names[f"{n}_knee"] for n in contract.JOINT_NAMES]
-        self.all_ids = self.motor_ids + self.knee_ids
-        # Disable PyBullet's default velocity motors: motors get explicit torques, knees are free.
-        p.setJointMotorControlArray(
-            self.robot, self.all_ids, pb.VELOCITY_CONTROL, forces=[0.0] * len(self.all_ids)
-        )
-        # Lower links of each leg: (alpha lower, beta lower); the link index equals the joint index.
-        self.leg_lower = [
-            (names[f"{leg}_alpha_knee"], names[f"{leg}_beta_knee"]) for leg in contract.LEG_NAMES
-        ]
-        self._foot_links = [a for a, _ in self.leg_lower]  #: the links whose ends are the feet
-        L2 = self.cfg.robot.lower_link_m
-        self.constraints = []
-        # Constraint pivots are given in each link's centre-of-mass frame (mid-rod): the foot
-        # end of a lower link is L2 / 2 beyond it.
-        pivot = (L2 / 2.0, 0.0, 0.0)
-        for a, b in self.leg_lower:
-            c = p.createConstraint(
-                self.robot, a, self.robot, b, pb.JOINT_POINT2POINT, (0, 0, 0), pivot, pivot
-            )
-            p.changeConstraint(c, maxForce=500.0)
-            self.constraints.append(c)
-            p.changeDynamics(
-                self.robot,
-                a,
-                lateralFriction=self.cfg.robot.foot_friction,
-                rollingFriction=1e-4,
-                spinningFriction=1e-3,
-                **self._foot_contact(),
-            )
-        bnames = {
-            p.getJointInfo(self.bench, j)[1].decode(): j for j in range(p.getNumJoints(self.bench))
-        }
-        self.bench_ids = [
-            bnames["bench_z"],
-            bnames["bench_pitch_joint"],
-            bnames["bench_roll_joint"],
-        ]
-        self.platform_link = bnames["bench_roll_joint"]
-        p.changeDynamics(self.bench, self.platform_link, lateralFriction=self.cfg.bench.friction)
+        self._cid: int = self._p._client  #: raw client id for the hot path
+        self._configure_engine()
+        self.scene = scene = load_scene(self._p, self.cfg.robot, self.cfg.bench)
+        self.bench, self.robot = scene.bench, scene.robot
+        self.motor_ids, self.knee_ids, self.all_ids = scene.motor_ids, scene.knee_ids, scene.all_ids
+        self.leg_lower = scene.leg_lower  #: (alpha lower, beta lower) link of each leg
+        self._foot_links = scene.foot_links  #: the links whose ends are the feet
+        self.constraints = scene.constraints
+        self.bench_ids, self.platform_link = scene.bench_ids, scene.platform_link
+        self.feet = FootGeometry(self._p, scene, self.cfg.robot)
         self.profile = DisturbanceProfile(ProfileConfig(mode="off"))
         self.frozen = False  #: hold the platform at the profile's t = 0 pose (settling)
         self.t = 0.0
@@ -241,11 +174,19 @@ class DoggoWorld:
         self.set_motor_strength(self.cfg.motor_strength)
         self.reset()
 
-    def _foot_contact(self) -> dict[str, float]:
-        """The rubber foot's contact stiffness and damping (none: PyBullet's rigid contact)."""
-        k = self.cfg.robot.foot_contact_stiffness_n_per_m
-        c = self.cfg.robot.foot_contact_damping_n_s_per_m
-        return {} if k is None else {"contactStiffness": k, "contactDamping": c or 0.0}
+    def _configure_engine(self) -> None:
+        """Gravity, the physics step, the solver and its error reduction."""
+        p = self._p
+        p.setGravity(0, 0, -9.81)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.cfg.physics_dt,
+            numSolverIterations=self.cfg.solver_iterations,
+            numSubSteps=0,
+            enableConeFriction=1,
+            erp=self.cfg.constraint_erp,
+            contactERP=0.2,
+            frictionERP=0.2,
+        )
 
     # ----------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -278,7 +219,7 @@ class DoggoWorld:
         """Scale the rubber feet's contact stiffness (damping kept at the same loss factor)."""
         if not (math.isfinite(scale) and scale > 0):
             raise ValueError(f"foot stiffness scale must be > 0, got {scale}")
-        contact = self._foot_contact()
+        contact = foot_contact(self.cfg.robot)
         if not contact:
             return
         k, c = contact["contactStiffness"] * scale, contact["contactDamping"] * math.sqrt(scale)
@@ -475,85 +416,21 @@ class DoggoWorld:
 
     def constraint_error(self) -> float:
         """Largest distance between the two lower-link foot points of any leg [m]."""
-        L2 = self.cfg.robot.lower_link_m
-        worst = 0.0
-        for a, b in self.leg_lower:
-            pa = self._foot_point(a, L2)
-            pb_ = self._foot_point(b, L2)
-            worst = max(worst, float(np.linalg.norm(pa - pb_)))
-        return worst
-
-    def _foot_point(self, link: int, offset: float) -> np.ndarray:
-        s = self._p.getLinkState(self.robot, link, computeForwardKinematics=1)
-        pos, orn = s[4], s[5]
-        rot = np.array(self._p.getMatrixFromQuaternion(orn)).reshape(3, 3)
-        return np.asarray(pos) + rot @ np.array([offset, 0.0, 0.0])
+        return self.feet.constraint_error()
 
     def stance_on_platform(self) -> tuple[float, float]:
-        """Mean of the four foot points in the platform's frame, x and y [m].
-
-        Where the robot stands on the platform, independent of how the trunk sways or the
-        platform tilts: its change over an episode is how far the robot walked.
-        """
-        p = self._p
-        ps = p.getLinkState(self.bench, self.platform_link)
-        inv_pos, inv_orn = p.invertTransform(ps[4], ps[5])
-        half = self.cfg.robot.lower_link_m / 2.0
-        xs, ys = 0.0, 0.0
-        for a in self._foot_links:
-            x, y, _ = p.multiplyTransforms(
-                inv_pos, inv_orn, tuple(self._foot_point(a, half)), (0, 0, 0, 1)
-            )[0]
-            xs += x
-            ys += y
-        n = len(self._foot_links)
-        return xs / n, ys / n
+        """Mean of the four foot points in the platform's frame, x and y [m]
+        (:meth:`FootGeometry.stance_on_platform`)."""
+        return self.feet.stance_on_platform()
 
     def foot_slip_speed(self) -> float:
-        """Sum over the four feet of their speed along the platform's surface [m/s].
-
-        The velocity of each foot sphere's centre relative to the platform point beneath it
-        (at the sphere's lowest point), with the component along the platform's normal
-        removed: zero for feet that stay where they stand, so it measures shuffling and
-        sliding (a policy that does either walks off the bench over tens of seconds), not the
-        legs' extension that levels the trunk.  A foot rolling on its sphere counts too (its
-        centre moves along the surface).
-        """
-        # Plain floats: numpy's per-call overhead on 3-vectors costs more than the physics here.
-        p, cid = pb, self._cid
-        half = self.cfg.robot.lower_link_m / 2.0
-        rad = self.cfg.robot.foot_radius_m
-        ps = p.getLinkState(
-            self.bench, self.platform_link, computeLinkVelocity=1, physicsClientId=cid
-        )
-        (ox, oy, oz), (vx, vy, vz), (wx, wy, wz) = ps[4], ps[6], ps[7]
-        m = p.getMatrixFromQuaternion(ps[5])
-        nx, ny, nz = m[2], m[5], m[8]  # the platform's z axis in the world
-        total = 0.0
-        for s in p.getLinkStates(
-            self.robot, self._foot_links, computeLinkVelocity=1, physicsClientId=cid
-        ):
-            (px, py, pz), r = s[4], p.getMatrixFromQuaternion(s[5])
-            ax, ay, az = half * r[0], half * r[3], half * r[6]  # link x axis * L2 / 2
-            # The foot sphere's lowest point, where the platform's velocity is taken.
-            fx, fy, fz = px + ax - rad * nx, py + ay - rad * ny, pz + az - rad * nz
-            (lx, ly, lz), (qx, qy, qz) = s[6], s[7]
-            # sphere centre's velocity (link velocity + w x offset) minus the platform's there
-            dx, dy, dz = fx - ox, fy - oy, fz - oz
-            rx = lx + qy * az - qz * ay - (vx + wy * dz - wz * dy)
-            ry = ly + qz * ax - qx * az - (vy + wz * dx - wx * dz)
-            rz = lz + qx * ay - qy * ax - (vz + wx * dy - wy * dx)
-            along = rx * nx + ry * ny + rz * nz
-            total += math.sqrt(
-                (rx - along * nx) ** 2 + (ry - along * ny) ** 2 + (rz - along * nz) ** 2
-            )
-        return total
+        """Sum over the four feet of their speed along the platform's surface [m/s]
+        (:meth:`FootGeometry.foot_slip_speed`)."""
+        return self.feet.foot_slip_speed()
 
     def feet_in_contact(self) -> int:
         """How many feet touch the platform."""
-        contacts = self._p.getContactPoints(self.robot, self.bench)
-        links = {c[3] for c in contacts}
-        return sum(1 for a, _ in self.leg_lower if a in links)
+        return self.feet.feet_in_contact()
 
     def leg_coordinates(self) -> list[tuple[float, float]]:
         """(theta, gamma) of each leg from the current joint positions."""
