@@ -6,7 +6,10 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -112,6 +115,30 @@ def test_node_over_dds_follows_commands(ros, tmp_path: Path) -> None:
     returncode, out, err = proc.stop()
     assert returncode == 0, err + out
     assert "emulated ODrive boards" in err + out
+
+
+@contextmanager
+def _node_on_emulated_rig(path: Path) -> Iterator[tuple[Any, Any, Any, Any]]:
+    """``create_node(finder)`` in-process on emulated boards configured by ``path``:
+    (rig, node, a client node, context); the context is shut down afterwards."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from doggo_hw.odrive_config import load_config
+    from doggo_hw.odrive_emulator import EmulatedRig
+    from doggo_hw.odrive_node import create_node
+
+    rig = EmulatedRig(load_config(path).boards())
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = create_node(
+            rig.finder, context=ctx, parameter_overrides=[Parameter("config", value=str(path))]
+        )
+        client_node = rclpy.create_node("clear_client", context=ctx)
+        yield rig, node, client_node, ctx
+    finally:
+        rclpy.shutdown(context=ctx)
 
 
 def test_clear_errors_service_with_injected_finder(ros_domain: int, tmp_path: Path) -> None:
