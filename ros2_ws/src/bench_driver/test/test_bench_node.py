@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import pytest
 
@@ -22,14 +22,6 @@ from doggo_policy import contract  # noqa: E402
 from doggo_policy.metrics import tilt_from_euler, tilt_from_quaternion  # noqa: E402
 
 
-@pytest.fixture
-def context(ros_domain: int) -> Iterator[object]:
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, domain_id=ros_domain)
-    yield ctx
-    rclpy.shutdown(context=ctx)
-
-
 def test_quaternion_matches_platform_tilt() -> None:
     for roll, pitch in [(0.0, 0.0), (0.05, -0.08), (-0.1, 0.12)]:
         q = quaternion_from_roll_pitch(roll, pitch)
@@ -37,9 +29,9 @@ def test_quaternion_matches_platform_tilt() -> None:
         assert math.fsum(c * c for c in q) == pytest.approx(1.0)
 
 
-def test_node_refuses_1200_baud(context: object) -> None:
+def test_node_refuses_1200_baud(ros) -> None:
     with pytest.raises(ValueError, match="1200"):
-        BenchNode(context=context, parameter_overrides=[Parameter("baud", value=1200)])
+        BenchNode(context=ros.context, parameter_overrides=[Parameter("baud", value=1200)])
 
 
 class _Probe:
@@ -149,9 +141,9 @@ def _check_hung_due_is_an_error(node: BenchNode, probe: _Probe) -> None:
     assert probe.spin_until(stale, 3.0)
 
 
-def test_node_publishes_bench_topics_over_dds(context: object) -> None:
+def test_node_publishes_bench_topics_over_dds(ros) -> None:
     node = BenchNode(
-        context=context,
+        context=ros.context,
         parameter_overrides=[
             Parameter("emulate", value=True),
             Parameter("emulator_homing_s", value=0.1),
@@ -159,7 +151,7 @@ def test_node_publishes_bench_topics_over_dds(context: object) -> None:
             Parameter("diagnostics_period_s", value=0.2),
         ],
     )
-    probe = _Probe(context, node)
+    probe = _Probe(ros.context, node)
     try:
         _check_topics(probe)
         _check_diagnostics(probe)

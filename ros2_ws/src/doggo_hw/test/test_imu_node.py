@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-import signal
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -32,19 +28,11 @@ from doggo_policy.ros_util import CONTROL_QOS, ERROR, OK, stamp_to_sec
 SRC = Path(__file__).resolve().parents[2]
 
 
-def child_env() -> dict[str, str]:
-    env = dict(os.environ)
-    paths = [str(SRC / "doggo_hw"), str(SRC / "doggo_policy"), env.get("PYTHONPATH", "")]
-    env["PYTHONPATH"] = os.pathsep.join(p for p in paths if p)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
 class Probe:
     """A node recording /imu/data, /imu/data_raw and /diagnostics."""
 
-    def __init__(self) -> None:
-        self.node = Node("imu_probe")
+    def __init__(self, context: object | None = None) -> None:
+        self.node = Node("imu_probe", context=context)
         self.data: list[Imu] = []
         self.raw: list[Imu] = []
         self.diag: list[tuple[float, int, str]] = []
@@ -70,7 +58,8 @@ def spin_until(executor: SingleThreadedExecutor, cond: Callable[[], bool], timeo
 
 
 @pytest.fixture
-def ros(ros_domain: int) -> Iterator[None]:
+def rclpy_default(ros_domain: int) -> Iterator[None]:
+    """rclpy's default context in the test's domain (for the in-process node)."""
     rclpy.init()
     try:
         yield
@@ -78,30 +67,19 @@ def ros(ros_domain: int) -> Iterator[None]:
         rclpy.shutdown()
 
 
-def test_node_subprocess_publishes_imu_data(ros: None) -> None:
-    cmd = [sys.executable, "-m", "doggo_hw.imu_node", "--ros-args"]
-    cmd += ["-p", "emulate:=tilted", "-p", "bias_samples:=20", "-p", "diagnostics_period_s:=0.2"]
-    proc = subprocess.Popen(
-        cmd, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+def test_node_subprocess_publishes_imu_data(ros) -> None:
+    proc = ros.start(
+        "doggo_hw.imu_node", emulate="tilted", bias_samples=20, diagnostics_period_s=0.2
     )
-    probe = Probe()
-    executor = SingleThreadedExecutor()
-    executor.add_node(probe.node)
-    try:
-        ok = spin_until(
-            executor, lambda: len(probe.data) >= 50 and any(d[1] == OK for d in probe.diag), 20.0
-        )
-        assert ok, f"got {len(probe.data)} messages, diag {probe.diag[-3:]}"
-        assert probe.node.count_publishers(contract.topic("imu_mag")) == 0  # use_mag off
-    finally:
-        executor.shutdown()
-        proc.send_signal(signal.SIGINT)
-        try:
-            out = proc.communicate(timeout=10)[0]
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out = proc.communicate()[0]
-        probe.node.destroy_node()
+    probe = Probe(ros.context)
+    ros.add(probe.node)
+    ros.spin_until(
+        lambda: len(probe.data) >= 50 and any(d[1] == OK for d in probe.diag),
+        20.0,
+        "50 /imu/data messages and an OK status on /diagnostics",
+    )
+    assert probe.node.count_publishers(contract.topic("imu_mag")) == 0  # use_mag off
+    _, out, err = proc.stop()
     msg = probe.data[-1]
     assert msg.header.frame_id == contract.IMU_FRAME_ID
     q = np.array([msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w])
@@ -111,10 +89,10 @@ def test_node_subprocess_publishes_imu_data(ros: None) -> None:
     assert msg.orientation_covariance[0] > 0.0
     raw = probe.raw[-1]
     assert raw.orientation_covariance[0] == -1.0 and raw.header.frame_id == contract.IMU_FRAME_ID
-    assert "initialised" in out, out
+    assert "initialised" in err + out, err + out
 
 
-def test_node_faults_missing_device_io_errors_and_brownout(ros: None) -> None:
+def test_node_faults_missing_device_io_errors_and_brownout(rclpy_default: None) -> None:
     t0 = time.monotonic()
     errors = SensorErrors(gyro_noise_std=0.001, accel_noise_std=0.01)
     emu = Mpu9250Emulator(still(), clock=lambda: time.monotonic() - t0, errors=errors, missing=True)
