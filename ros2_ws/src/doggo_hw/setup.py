@@ -26,6 +26,9 @@ setup(
         "console_scripts": [
             "imu_node = doggo_hw.imu_node:main",
             "odrive_node = doggo_hw.odrive_node:main",
+            "calibrate_imu = doggo_hw.calibrate_imu:main",
+            "level_imu = doggo_hw.level_imu:main",
+            "odrive_setup = doggo_hw.odrive_setup:main",
         ],
     },
 )

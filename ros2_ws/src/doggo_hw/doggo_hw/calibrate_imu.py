@@ -2,7 +2,9 @@
 
 Procedure (no prompts, nothing to type: start it and move the IMU)::
 
-    python -m doggo_hw.calibrate_imu --bus 1 --duration 60 --output imu_calibration.yaml
+    ros2 run doggo_hw calibrate_imu --bus 1 --duration 60 --output imu_calibration.yaml
+
+(``scripts/ros2run doggo_hw calibrate_imu ...`` without ros2cli).
 
 While it records, turn the IMU (or the whole robot) so that each of its six faces points up
 in turn (+z, -z, +x, -x, +y, -y), holding each pose still for about 2 s, and turn it through
@@ -24,6 +26,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +36,7 @@ from doggo_hw.mpu9250 import STANDARD_GRAVITY, Mpu9250, Mpu9250Config, SMBusLike
 
 LOG = logging.getLogger("doggo_hw.calibrate_imu")
 POSES = ("+x", "-x", "+y", "-y", "+z", "-z")
+T = TypeVar("T")
 
 
 class CalibrationError(RuntimeError):
@@ -169,22 +173,31 @@ def calibrate(
     return cal
 
 
-def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m doggo_hw.calibrate_imu", description=__doc__)
+def tool_parser(prog: str, description: str | None) -> argparse.ArgumentParser:
+    """The flags of the IMU command-line tools (``calibrate_imu``, ``level_imu``): the bus, the
+    chip's address, the sample rate, the output file and ``--emulate``."""
+    p = argparse.ArgumentParser(
+        prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--bus", type=int, default=1, help="I2C bus number (/dev/i2c-N)")
     p.add_argument("--address", type=lambda s: int(s, 0), default=0x68, help="0x68 or 0x69")
-    p.add_argument("--duration", type=float, default=60.0, help="recording length [s]")
     p.add_argument("--rate", type=float, default=100.0, help="sample rate [Hz]")
-    p.add_argument("--window", type=float, default=0.5, help="still-detection window [s]")
-    p.add_argument("--gyro-range-dps", type=int, default=2000)
-    p.add_argument("--accel-range-g", type=int, default=8)
-    p.add_argument("--no-mag", action="store_true", help="skip the magnetometer calibration")
-    p.add_argument("--output", required=True, help="YAML file to write")
     p.add_argument(
         "--emulate",
         default="",
         help="run against the emulator preset (e.g. 'tumble') instead of /dev/i2c-N",
     )
+    return p
+
+
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = tool_parser("calibrate_imu", __doc__)
+    p.add_argument("--duration", type=float, default=60.0, help="recording length [s]")
+    p.add_argument("--window", type=float, default=0.5, help="still-detection window [s]")
+    p.add_argument("--gyro-range-dps", type=int, default=2000)
+    p.add_argument("--accel-range-g", type=int, default=8)
+    p.add_argument("--no-mag", action="store_true", help="skip the magnetometer calibration")
+    p.add_argument("--output", required=True, help="YAML file to write")
     return p.parse_args(argv)
 
 
@@ -211,30 +224,51 @@ def open_bus(
     return smbus2.SMBus(bus_number), time.sleep
 
 
+def run_on_bus(
+    args: argparse.Namespace,
+    bus_factory: Callable[[int], SMBusLike] | None,
+    task: Callable[[SMBusLike, Callable[[float], None]], T],
+    log: logging.Logger,
+    what: str,
+) -> T | None:
+    """``task(bus, sleep)`` on the tools' bus (:func:`open_bus`), which is closed afterwards.
+
+    None, with one error line ``WHAT failed: ...``, when the task raises OSError, RuntimeError
+    or ValueError (a missing chip, a calibration the recording does not allow).
+    """
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    bus, sleep = open_bus(args.bus, args.address, args.emulate, bus_factory)
+    try:
+        return task(bus, sleep)
+    except (OSError, RuntimeError, ValueError) as exc:
+        log.error("%s failed: %s", what, exc)
+        return None
+    finally:
+        close = getattr(bus, "close", None)
+        if close is not None:
+            close()
+
+
 def main(
     argv: Sequence[str] | None = None, bus_factory: Callable[[int], SMBusLike] | None = None
 ) -> int:
     """CLI entry point; ``bus_factory(bus_number)`` replaces ``smbus2.SMBus`` when given."""
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     args = _parse(argv)
-    bus, sleep = open_bus(args.bus, args.address, args.emulate, bus_factory)
     config = Mpu9250Config(
         address=args.address,
         gyro_range_dps=args.gyro_range_dps,
         accel_range_g=args.accel_range_g,
         use_mag=not args.no_mag,
     )
-    try:
+
+    def task(bus: SMBusLike, sleep: Callable[[float], None]) -> ImuCalibration:
         driver = Mpu9250(bus, config, sleep=sleep)
         driver.initialize()
-        cal = calibrate(driver, args.duration, args.rate, sleep, args.window)
-    except (OSError, RuntimeError, ValueError) as exc:
-        LOG.error("calibration failed: %s", exc)
+        return calibrate(driver, args.duration, args.rate, sleep, args.window)
+
+    cal = run_on_bus(args, bus_factory, task, LOG, "calibration")
+    if cal is None:
         return 1
-    finally:
-        close = getattr(bus, "close", None)
-        if close is not None:
-            close()
     cal.save(args.output)
     LOG.info("wrote %s", args.output)
     return 0

@@ -3,7 +3,7 @@
 A chip glued 1-2 degrees off makes ``imu_node`` report a tilted trunk while the trunk is level,
 and the policy then holds the trunk tilted by that much.  Procedure (after ``calibrate_imu``)::
 
-    python -m doggo_hw.level_imu --bus 1 --duration 5 --calibration imu_calibration.yaml \\
+    ros2 run doggo_hw level_imu --bus 1 --duration 5 --calibration imu_calibration.yaml \\
         --mount-rpy 0 0 0 --output imu_mount.yaml
 
 with the robot standing in its stand pose on the bench platform at home (level) and nothing
@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from doggo_hw.calibrate_imu import CalibrationError, open_bus, record, still_windows
+from doggo_hw.calibrate_imu import CalibrationError, record, run_on_bus, still_windows, tool_parser
 from doggo_hw.imu_fusion import ImuCalibration, MountRotation
 from doggo_hw.imu_math import quat_from_rpy, quat_multiply, quat_to_rpy
 from doggo_hw.mpu9250 import Mpu9250, Mpu9250Config, SMBusLike
@@ -96,11 +96,8 @@ def write_params(path: str | Path, mount_rpy: Sequence[float], node: str = "imu_
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m doggo_hw.level_imu", description=__doc__)
-    p.add_argument("--bus", type=int, default=1, help="I2C bus number (/dev/i2c-N)")
-    p.add_argument("--address", type=lambda s: int(s, 0), default=0x68, help="0x68 or 0x69")
+    p = tool_parser("level_imu", __doc__)
     p.add_argument("--duration", type=float, default=5.0, help="recording length [s]")
-    p.add_argument("--rate", type=float, default=100.0, help="sample rate [Hz]")
     p.add_argument("--calibration", default="", help="calibrate_imu's YAML (default: none)")
     p.add_argument(
         "--mount-rpy",
@@ -112,7 +109,6 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     p.add_argument("--max-tilt-deg", type=float, default=10.0)
     p.add_argument("--output", required=True, help="ROS 2 parameter file to write")
-    p.add_argument("--emulate", default="", help="emulator preset instead of /dev/i2c-N")
     return p.parse_args(argv)
 
 
@@ -120,23 +116,22 @@ def main(
     argv: Sequence[str] | None = None, bus_factory: Callable[[int], SMBusLike] | None = None
 ) -> int:
     """CLI entry point; ``bus_factory(bus_number)`` replaces ``smbus2.SMBus`` when given."""
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     args = _parse(argv)
-    bus, sleep = open_bus(args.bus, args.address, args.emulate, bus_factory)
-    try:
+
+    def task(
+        bus: SMBusLike, sleep: Callable[[float], None]
+    ) -> tuple[tuple[float, float, float], tuple[float, float]]:
         cal = ImuCalibration.load(args.calibration) if args.calibration else ImuCalibration()
         driver = Mpu9250(bus, Mpu9250Config(address=args.address, use_mag=False), sleep=sleep)
         driver.initialize()
-        new_rpy, (roll, pitch) = level(
+        return level(
             driver, args.duration, cal, args.mount_rpy, args.rate, sleep, args.max_tilt_deg
         )
-    except (OSError, RuntimeError, ValueError) as exc:
-        LOG.error("levelling failed: %s", exc)
+
+    result = run_on_bus(args, bus_factory, task, LOG, "levelling")
+    if result is None:
         return 1
-    finally:
-        close = getattr(bus, "close", None)
-        if close is not None:
-            close()
+    new_rpy, (roll, pitch) = result
     write_params(args.output, new_rpy)
     LOG.info(
         "mount error roll %.3f deg, pitch %.3f deg; wrote mount_rpy %s to %s",

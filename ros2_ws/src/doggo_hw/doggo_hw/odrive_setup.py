@@ -1,7 +1,8 @@
 """One-time ODrive V3.5 configuration for Doggo (firmware 0.5.x, ``odrive==0.5.4``).
 
-``python -m doggo_hw.odrive_setup --serial 2061377C3548 [--apply] [--calibrate]
-[--brake-resistance OHM | --no-brake-resistor]``
+``ros2 run doggo_hw odrive_setup --serial 2061377C3548 [--apply] [--calibrate]
+[--brake-resistance OHM | --no-brake-resistor]`` (``scripts/ros2run doggo_hw odrive_setup ...``
+without ros2cli)
 
 Without ``--apply`` it only prints the settings it would write (a dry run).  With ``--apply``
 it writes them to the board found by serial number and saves the configuration (the board
