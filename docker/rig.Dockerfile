@@ -6,6 +6,10 @@
 #   docker buildx build --platform linux/arm64 -f docker/rig.Dockerfile -t doggo-rig .
 #   docker run --rm --privileged --network host \
 #     --device /dev/i2c-1 -v /dev:/dev -v /run/udev:/run/udev:ro doggo-rig
+# The one-time tools run in the same image (any command after the image name), e.g.
+#   docker run --rm -it --privileged -v /dev:/dev -v "$PWD":/data doggo-rig \
+#     ros2 run doggo_hw calibrate_imu --bus 1 --output /data/imu_calibration.yaml
+# (likewise level_imu and odrive_setup; --help lists each one's flags).
 FROM ros:jazzy-ros-base
 ENV DEBIAN_FRONTEND=noninteractive PYTHONUNBUFFERED=1
 # Debian packages are not version-pinned (hadolint DL3008): the base image follows Ubuntu

@@ -2,6 +2,7 @@
 # Python 3.11, PyPI ROS 2 Jazzy wheels from requirements.lock), headless.
 #   docker build -f docker/sim.Dockerfile -t doggo-sim .
 #   docker run --rm doggo-sim                      # main job: headless sim + bundled policy
+#   docker run --rm doggo-sim scripts/run_main.sh --delta-deg-s 50 --epsilon-deg 0 --duration-s 60
 #   docker run --rm doggo-sim scripts/test.sh      # the test suite
 FROM python:3.11-slim-bookworm
 ENV DEBIAN_FRONTEND=noninteractive PYTHONUNBUFFERED=1

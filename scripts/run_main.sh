@@ -1,19 +1,22 @@
 #!/usr/bin/env bash
 # The main job: the closed loop of the simulation over DDS, as separate ROS 2 processes.
 #
-#   scripts/run_main.sh [--duration S] [--delta DEG_S] [--epsilon DEG] [--seed N]
+#   scripts/run_main.sh [--duration-s S] [--delta-deg-s DEG_S] [--epsilon-deg DEG] [--seed N]
 #                       [--policy FILE] [--json FILE] [--keep-logs]
 #
-# (or the env vars DURATION_S, DELTA_DEG_S, EPSILON_DEG, SEED, POLICY, RESULT_JSON).
-# Runs scripts/setup.sh (idempotent), then starts from the colcon install space, exactly as
-# `ros2 run` would (scripts/ros2run PKG EXE), on a private ROS_DOMAIN_ID:
+# (the flags of doggo_sim's offline tools; or the env vars DURATION_S, DELTA_DEG_S, EPSILON_DEG,
+# SEED, POLICY, RESULT_JSON).  Defaults: 30 s of sim time at delta 100 deg/s, epsilon 90 deg,
+# seed 0, the bundled policy.  Runs scripts/setup.sh (idempotent), then starts from the colcon
+# install space, exactly as `ros2 run` would (scripts/ros2run PKG EXE), on a private ROS_DOMAIN_ID:
 #   doggo_sim sim_node         lockstep, duration_s of sim time, the bench condition and seed
 #   doggo_policy balance       the bundled policy (or --policy), lockstep, use_sim_time
 #   doggo_policy tilt_monitor  summary JSON into a temp dir
 # waits for sim_node to finish, stops the others with SIGINT and prints the bench and robot mean
 # tilts and eta_PF measured over DDS, eta_CG against an in-process CG run of the same
-# condition / seed / duration (doggo_sim.experiments.evaluate.run_one), and the in-process EG eta_PF for
-# comparison.  Exits non-zero on any failure, and when no trained policy is bundled.
+# condition / seed / duration (doggo_sim.experiments.evaluate.run_one), and the in-process EG
+# eta_PF for comparison.  --json writes all of it to FILE; --keep-logs keeps the nodes' logs
+# (kept anyway after a failure).  Exits non-zero on any failure (2: an unknown flag or one
+# without its value), and 3 when no trained policy is bundled.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -29,14 +32,20 @@ RESULT_JSON=${RESULT_JSON:-}
 KEEP_LOGS=0
 while [ $# -gt 0 ]; do
   case "$1" in
-    --duration) DURATION_S=$2; shift 2 ;;
-    --delta) DELTA_DEG_S=$2; shift 2 ;;
-    --epsilon) EPSILON_DEG=$2; shift 2 ;;
+    --duration-s|--delta-deg-s|--epsilon-deg|--seed|--policy|--json)
+      [ $# -ge 2 ] || { echo "run_main: $1 needs a value (see --help)" >&2; exit 2; } ;;&
+    --duration-s) DURATION_S=$2; shift 2 ;;
+    --delta-deg-s) DELTA_DEG_S=$2; shift 2 ;;
+    --epsilon-deg) EPSILON_DEG=$2; shift 2 ;;
     --seed) SEED=$2; shift 2 ;;
     --policy) POLICY=$2; shift 2 ;;
     --json) RESULT_JSON=$2; shift 2 ;;
     --keep-logs) KEEP_LOGS=1; shift ;;
-    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,/^set -euo/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --duration|--delta|--epsilon)
+      echo "run_main: unknown argument '$1': the flags are --duration-s, --delta-deg-s," \
+        "--epsilon-deg (see --help)" >&2
+      exit 2 ;;
     *) echo "run_main: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -44,7 +53,7 @@ for v in "$DURATION_S" "$DELTA_DEG_S" "$EPSILON_DEG"; do
   [[ "$v" =~ ^[0-9]+([.][0-9]+)?$ ]] || die "not a non-negative number: '$v'"
 done
 [[ "$SEED" =~ ^[0-9]+$ ]] || die "seed must be a non-negative integer, got '$SEED'"
-awk "BEGIN{exit !($DURATION_S > 0)}" || die "--duration must be > 0"
+awk "BEGIN{exit !($DURATION_S > 0)}" || die "--duration-s must be > 0"
 
 scripts/setup.sh
 # shellcheck disable=SC1091

@@ -46,14 +46,14 @@ process raises ``stop``: the bench process sends STOP, the ODrive process idles 
 and the process exits 0.  It exits 1 if the devices did not come up within
 ``--startup-timeout-s`` (or a device process died), 3 if a board faulted.
 
-Flags: ``--duration-s`` (0 = until SIGINT / SIGTERM), ``--delta-deg-s``, ``--epsilon-deg``,
-``--amplitude-m``, ``--condition real10|real20`` (sets the three),
-``--seed`` (IMU noise and the profile seed), ``--fade-s`` (bench node's fade-in),
-``--hold-s``, ``--stand`` (trunk fixed on a stand, legs free, bench off: a motor check),
-``--startup-timeout-s``, ``--watchdog-timeout-s`` (1.0 s instead of the robot's 0.25 s: the
-emulated firmware shares the host's CPU, so a host stall on a loaded machine would trip it).
-Exit codes: 0 done, 1 devices not ready, 3 an ODrive board faulted during the run.  Arguments
-after ``--ros-args`` go to every node (remaps, log levels).
+Flags (the convention of :mod:`doggo_sim.cli`): ``--duration-s`` (omitted: until SIGINT /
+SIGTERM), ``--delta-deg-s``, ``--epsilon-deg``, ``--amplitude-m``, ``--condition real10|real20``
+(sets the three), ``--seed`` (IMU noise and the profile seed), ``--fade-s`` (bench node's
+fade-in), ``--hold-s``, ``--stand`` (trunk fixed on a stand, legs free, bench off: a motor
+check), ``--startup-timeout-s``, ``--watchdog-timeout-s`` (1.0 s instead of the robot's 0.25 s:
+the emulated firmware shares the host's CPU, so a host stall on a loaded machine would trip it),
+``--device-executor``.  Exit codes: 0 done, 1 devices not ready, 3 an ODrive board faulted
+during the run.  Arguments after ``--ros-args`` go to every node (remaps, log levels).
 """
 
 from __future__ import annotations
@@ -73,6 +73,7 @@ import rclpy
 from bench_driver.due_emulator import DueEmulator
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M
 from doggo_policy.ros_util import EXECUTORS
+from doggo_sim import cli
 from doggo_sim.emulation.device_node import DEVICES
 from doggo_sim.emulation.shared_state import SharedRigState
 from doggo_sim.emulation.sim_devices import SimRig, rig_config_yaml
@@ -81,35 +82,49 @@ from doggo_sim.experiments.conditions import NAMED_CONDITIONS
 NODE_LOG = "emulated_rig"
 
 
+DESCRIPTION = """\
+An offline launcher, not a node: run like one (ros2 run doggo_sim emulated_rig), it takes
+argparse flags, not ROS parameters. It starts the real rig's three hardware nodes (imu_node,
+odrive_node, bench_node), unchanged, each in its own process on an emulated device whose
+physics is PyBullet, and runs the bench for --duration-s seconds; then start balance
+(lockstep:=false) and tilt_monitor as on the robot."""
+EPILOG = """\
+exit codes: 0 done, 1 devices not ready (or a device process died), 3 an ODrive board faulted.
+Arguments after --ros-args go to every node (remaps, log levels)."""
+
+
 def parse_args(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="emulated_rig", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--duration-s", type=float, default=0.0, help="seconds of bench motion")
-    ap.add_argument("--delta-deg-s", type=float, default=100.0)
-    ap.add_argument("--epsilon-deg", type=float, default=90.0)
-    ap.add_argument(
-        "--amplitude-m", type=float, default=DEFAULT_AMPLITUDE_M, help="bench stroke amplitude"
+    ap = argparse.ArgumentParser(
+        prog="emulated_rig",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    cli.add_duration(ap, None, "seconds of bench motion (default: until SIGINT / SIGTERM)")
+    cli.add_condition(ap, named=tuple(NAMED_CONDITIONS))
     ap.add_argument(
-        "--condition",
-        choices=sorted(NAMED_CONDITIONS),
-        help="a named condition (sets delta, epsilon and amplitude)",
+        "--amplitude-m", type=float, default=DEFAULT_AMPLITUDE_M, help="bench stroke amplitude [m]"
     )
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--fade-s", type=float, default=1.0)
-    ap.add_argument("--hold-s", type=float, default=0.5)
+    cli.add_seed(ap)
+    ap.add_argument("--fade-s", type=float, default=1.0, help="bench node's fade-in [s]")
+    ap.add_argument(
+        "--hold-s", type=float, default=0.5, help="wait between devices ready and bench start [s]"
+    )
     ap.add_argument("--stand", action="store_true", help="trunk on a stand, bench off")
-    ap.add_argument("--startup-timeout-s", type=float, default=20.0)
+    ap.add_argument(
+        "--startup-timeout-s", type=float, default=20.0, help="devices must be ready by then [s]"
+    )
     ap.add_argument(
         "--watchdog-timeout-s",
         type=float,
         default=1.0,
-        help="ODrive watchdog of the emulated boards (the robot's file has 0.25 s)",
+        help="ODrive watchdog of the emulated boards [s] (the robot's file has 0.25 s)",
     )
     ap.add_argument(
         "--device-executor",
         choices=EXECUTORS,
         default="events",
-        help="executor of the device processes' spin loops (see the module docstring)",
+        help="executor of the device processes' spin loops (events: rclpy's EventsExecutor)",
     )
     args = ap.parse_args(argv)
     if args.condition:
@@ -209,8 +224,8 @@ class EmulatedRigProcess:
         )
         return self._wait(a.duration_s)
 
-    def _wait(self, duration_s: float) -> int:
-        t_end = time.monotonic() + duration_s if duration_s > 0 else None
+    def _wait(self, duration_s: float | None) -> int:
+        t_end = time.monotonic() + duration_s if duration_s is not None else None
         while not self.stop_event.is_set():
             if t_end is not None and time.monotonic() >= t_end:
                 break
