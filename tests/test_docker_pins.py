@@ -47,15 +47,19 @@ def pip_installs(path: Path) -> list[list[str]]:
 
 def test_lock_pins_every_top_level_requirement():
     pins = lock_pins()
+    checked = 0
     for line in (ROOT / "requirements.in").read_text().splitlines():
         line = line.split("#")[0].strip()
         if not line:
             continue
+        checked += 1
+        assert line.count("==") == 1, f"requirements.in: {line!r} is not pinned as NAME==VERSION"
         name, version = line.split("==")
         name = re.sub(r"\[.*\]", "", name).lower().replace("_", "-")
         assert pins.get(name) == version, (
             f"{name}: requirements.in {version} vs lock {pins.get(name)}"
         )
+    assert checked and pins, "requirements.in or requirements.lock pins nothing"
 
 
 def test_rig_image_pins_match_lock():

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from conftest import install_executable
+
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
 INSTALL = ROOT / "ros2_ws" / "install"
@@ -48,20 +50,24 @@ def test_hardware_packages_never_import_pybullet():
             assert not re.search(r"^\s*(import|from)\s+pybullet", path.read_text(), re.M), path
 
 
-def test_policy_runtime_needs_no_trainer():
-    for name in ("balance_node.py", "policy_file.py", "observation.py", "contract.py"):
-        path = SRC / "doggo_policy" / "doggo_policy" / name
-        if path.exists():
-            text = path.read_text()
-            assert not re.search(
-                r"^\s*(import|from)\s+(stable_baselines3|pybullet|gymnasium)", text, re.M
-            )
+@pytest.mark.parametrize(
+    "name", ["balance_node.py", "policy_file.py", "observation.py", "contract.py"]
+)
+def test_policy_runtime_needs_no_trainer(name):
+    path = SRC / "doggo_policy" / "doggo_policy" / name
+    assert path.is_file(), f"{path} missing: update the list of the policy runtime's modules"
+    text = path.read_text()
+    assert not re.search(
+        r"^\s*(import|from)\s+(stable_baselines3|pybullet|gymnasium)", text, re.M
+    ), f"{name} imports the trainer's libraries"
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_entry_points_installed(pkg):
     assert (INSTALL / pkg / "share" / "ament_index" / "resource_index" / "packages" / pkg).exists()
-    for exe in console_scripts(pkg):
+    exes = console_scripts(pkg)
+    assert exes, f"no console_scripts read from {pkg}/setup.py (is the entry format still parsed?)"
+    for exe in exes:
         path = INSTALL / pkg / "lib" / pkg / exe
         assert path.exists() and os.access(path, os.X_OK), f"{path} missing"
 
@@ -82,6 +88,29 @@ def test_ros2run_runs_an_installed_executable():
     )
     assert out.returncode == 0, out.stderr
     assert "--conditions" in out.stdout
+
+
+#: The offline tools of the hardware and the emulation, with a word each --help must print.
+OFFLINE_TOOLS = [
+    ("doggo_hw", "calibrate_imu", "--output"),
+    ("doggo_hw", "level_imu", "--mount-rpy"),
+    ("doggo_hw", "odrive_setup", "--serial"),
+    ("doggo_sim", "emulated_rig", "offline launcher"),
+]
+
+
+@pytest.mark.parametrize(("pkg", "exe", "word"), OFFLINE_TOOLS)
+def test_offline_tool_is_an_installed_executable(pkg, exe, word):
+    """``ros2 run PKG TOOL --help`` (the install space's executable) prints its usage."""
+    out = subprocess.run(
+        [str(install_executable(pkg, exe)), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith(f"usage: {exe} "), out.stdout[:200]
+    assert word in " ".join(out.stdout.split()), out.stdout
 
 
 def test_ros2run_rejects_unknown_executable():
