@@ -7,14 +7,14 @@
    and the sign and size of its link torques, for a config with directions -1 and non-zero
    zero offsets.  The same check run on deliberately broken plants (Iq sign flipped, command
    direction flipped) must fail: the check can tell.
-2. Processes from the install space, 30 s at delta = 100 deg/s, epsilon = 90 deg, twice: the
-   same control path (``balance`` in timer mode at 100 Hz, as on the robot, and
-   ``tilt_monitor``) against ``sim_node`` in real time, then against ``emulated_rig``; the
-   rig's η_PF must be within 3 percentage points of sim_node's (the issue's bound; measured
-   gaps 2.1-2.2 pp in 30 s runs on this 2-core machine).  The in-process lockstep figure
-   (``doggo_sim.experiments.evaluate.run_one``, noise 0) is printed beside them.  Policy:
-   ``$DOGGO_TEST_POLICY`` if set, else the bundled policy file; the test is skipped when
-   neither exists.
+2. Processes from the install space (the root ``conftest.py``'s ``ros`` harness), 30 s at
+   delta = 100 deg/s, epsilon = 90 deg, twice: the same control path (``balance`` in timer
+   mode at 100 Hz, as on the robot, and ``tilt_monitor``) against ``sim_node`` in real time,
+   then against ``emulated_rig``; the rig's η_PF must be within 5 percentage points of
+   sim_node's (the bound and why it is not the issue's 3: see the test).  The in-process
+   lockstep figure (``doggo_sim.experiments.evaluate.run_one``, noise 0) is printed beside
+   them.  Policy: ``$DOGGO_TEST_POLICY`` if set, else the bundled policy file; the test is
+   skipped when neither exists.
 
 Build first: ``cd /work/main && scripts/setup.sh``.
 """
@@ -24,15 +24,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
-import subprocess
 import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from conftest import child_env, install_executable
+from conftest import ros_args
 from doggo_policy import contract
 
 SIGNED_JOINTS = ("front_left_alpha", "back_left_beta")  #: direction -1, offsets 0.37 / 0.8
@@ -200,104 +198,62 @@ def _policy_or_skip() -> Path:
     return path
 
 
-def _start(pkg: str, exe: str, *args: str, log: Path) -> subprocess.Popen:
-    out = log.open("w")
-    return subprocess.Popen(
-        [str(install_executable(pkg, exe)), *args],
-        env=child_env(),
-        stdout=out,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-
-
-def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
-
-
-def _monitored_run(tmp_path: Path, tag: str, policy: Path, plant: tuple[str, ...]) -> dict:
+def _monitored_run(ros, tag: str, policy: Path, plant: tuple[str, ...]) -> dict:
     """``balance`` (timer mode, 100 Hz, as on the robot) + ``tilt_monitor`` + one plant process
     (``emulated_rig`` or ``sim_node`` in real time) until the plant exits; the monitor's summary.
 
     warmup_s 2: skip the pairs before the rig's bench starts (level bench, about 0.9 s after
     the first /imu/data) and its bench node's 1 s fade-in; the same window for both plants.
     """
-    summary = tmp_path / f"tilt_{tag}.json"
-    logs = {k: tmp_path / f"{k}_{tag}.log" for k in ("balance", "tilt", "plant")}
-    sim_time = "true" if plant[1] == "sim_node" else "false"
-    balance = _start(
-        "doggo_policy",
-        "balance",
-        "--ros-args",
-        "-p",
-        f"policy:={policy}",
-        "-p",
-        "lockstep:=false",
-        "-p",
-        f"use_sim_time:={sim_time}",
-        log=logs["balance"],
+    summary = ros.log_dir / f"tilt_{tag}.json"
+    sim_time = plant[1] == "sim_node"
+    balance = ros.start(
+        "doggo_policy", "balance", policy=str(policy), lockstep=False, use_sim_time=sim_time
     )
-    tilt = _start(
-        "doggo_policy",
-        "tilt_monitor",
-        "--ros-args",
-        "-p",
-        f"summary_json:={summary}",
-        "-p",
-        "warmup_s:=2.0",
-        log=logs["tilt"],
-    )
+    tilt = ros.start("doggo_policy", "tilt_monitor", summary_json=str(summary), warmup_s=2.0)
     proc = None
     try:
         time.sleep(2.0)  # balance loads torch; tilt_monitor discovers
-        proc = _start(*plant, log=logs["plant"])
+        proc = ros.start(*plant)
         rc = proc.wait(timeout=SECONDS + 60.0)
-        plant_log = logs["plant"].read_text()
-        assert rc == 0, plant_log[-3000:]
+        plant_log = proc.log()
+        assert rc == 0, proc.tail()
     finally:
-        if proc is not None:
-            _stop(proc)
-        _stop(tilt)
-        _stop(balance)
-    assert summary.exists(), logs["tilt"].read_text()[-2000:]
+        for p in (proc, tilt, balance):
+            if p is not None:
+                p.stop()
+    assert summary.exists(), tilt.tail(2000)
     s = json.loads(summary.read_text())
     s["plant_log"] = plant_log
     # /imu/data (200 Hz on the rig, 100 Hz from sim_node) paired with /bench/imu after the
-    # warm-up.  The pair rate depends on the load (87-208 pairs/s seen on the rig on this
-    # 2-core machine), so only enough pairs for meaningful means are required (20/s).
+    # warm-up.  The pair rate depends on the machine's load, so only enough pairs for
+    # meaningful means are required (20/s).
     assert s["pairs"] > 0.2 * (SECONDS - 2.0) * 100, s
     return s
 
 
-def test_emulated_rig_eta_matches_sim(ros_domain, tmp_path):
-    """The rig balances within 3 pp of sim_node's eta_PF on the same condition and control
+def test_emulated_rig_eta_matches_sim(ros):
+    """The rig balances within 5 pp of sim_node's eta_PF on the same condition and control
     path: balance in timer mode and tilt_monitor on both; sim_node in real time (what a
     wall-clock controller can do), without its noise model (the rig has sensor noise)."""
     policy = _policy_or_skip()
     condition = ("--delta-deg-s", str(DELTA), "--epsilon-deg", str(EPSILON), "--seed", str(SEED))
-    sim = _monitored_run(
-        tmp_path,
-        "sim",
-        policy,
-        (
-            "doggo_sim",
-            "sim_node",
-            "--ros-args",
-            *("-p", "lockstep:=false", "-p", f"duration_s:={SECONDS}"),
-            *("-p", f"delta_deg_s:={DELTA}", "-p", f"epsilon_deg:={EPSILON}"),
-            *("-p", f"seed:={SEED}", "-p", "obs_noise:=0.0", "-p", "action_noise:=0.0"),
-            *("-p", "wait_for_nodes:=[balance,tilt_monitor]", "-p", "startup_timeout_s:=30.0"),
-        ),
+    sim_node = ros_args(
+        {
+            "lockstep": False,
+            "duration_s": SECONDS,
+            "delta_deg_s": DELTA,
+            "epsilon_deg": EPSILON,
+            "seed": SEED,
+            "obs_noise": 0.0,
+            "action_noise": 0.0,
+            "wait_for_nodes": ["balance", "tilt_monitor"],
+            "startup_timeout_s": 30.0,
+        }
     )
+    sim = _monitored_run(ros, "sim", policy, ("doggo_sim", "sim_node", *sim_node))
     rig = _monitored_run(
-        tmp_path,
+        ros,
         "rig",
         policy,
         ("doggo_sim", "emulated_rig", "--duration-s", str(SECONDS), *condition),
@@ -330,7 +286,8 @@ def test_emulated_rig_eta_matches_sim(ros_domain, tmp_path):
     assert rig["mean_tilt_robot_deg"] < rig["mean_tilt_bench_deg"], rig
     # The issue's bound was 3 pp. The bundled file on the anchored sim loses 1 pp between 0 and
     # 2 periods of delay but falls at 3 (docs/training.md), and the rig's delay is 2-3 periods,
-    # varying with the machine's load: in full-suite runs of 2026-12-16 the gap was 0.4-1.0 pp
-    # four times and 3.4 / 3.9 pp twice. 5 pp until a delay-robust file restores the 3 pp bar.
+    # varying with the machine's load: in full-suite runs on a loaded 2-core machine the gap was
+    # 0.4-1.0 pp in four runs of six and 3.4 / 3.9 pp in two. 5 pp until a delay-robust file
+    # restores the 3 pp bar.
     gap = sim["eta_pf_percent"] - rig["eta_pf_percent"]
     assert gap <= 5.0, f"rig {gap:.2f} pp below sim_node (bound 5 pp; the issue's 3 pp: see above)"
