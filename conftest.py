@@ -60,6 +60,29 @@ def child_env() -> dict[str, str]:
     return env
 
 
+@pytest.fixture
+def make_random_policy(tmp_path: Path) -> Callable[..., tuple[Path, Any]]:
+    """``make(seed, weight_std, name, note)``: a DeterministicActor (64, 64) with N(0, std)
+    weights exported to ``tmp_path / name`` with training config ``{"test": note}``; returns
+    (path, actor)."""
+
+    def make(seed: int, weight_std: float, name: str, note: str) -> tuple[Path, Any]:
+        import torch
+
+        from doggo_policy import policy_file
+
+        torch.manual_seed(seed)
+        actor = policy_file.DeterministicActor(hidden=(64, 64))
+        with torch.no_grad():
+            for p in actor.parameters():
+                p.normal_(0.0, weight_std)
+        path = tmp_path / name
+        policy_file.save_policy(actor, path, {"test": note})
+        return path, actor
+
+    return make
+
+
 def _source_root(package: str) -> Path | None:
     """The directory holding the importable ``package`` (its source tree under a symlink install)."""
     spec = importlib.util.find_spec(package)

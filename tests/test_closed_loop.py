@@ -26,22 +26,14 @@ SIM_TOPICS = ("clock", "joint_states", "imu", "bench_imu", "bench_joint_states",
 
 
 @pytest.fixture
-def policy_path(tmp_path: Path) -> Path:
+def policy_path(make_random_policy) -> Path:
     """The bundled policy if one exists, else a small-random-weight actor (holds near nominal)."""
     from doggo_policy import policy_file
 
     bundled = policy_file.bundled_policy_path()
     if bundled.is_file():
         return bundled
-    import torch
-
-    torch.manual_seed(0)
-    actor = policy_file.DeterministicActor(hidden=(64, 64))
-    with torch.no_grad():
-        for prm in actor.parameters():
-            prm.normal_(0.0, 0.02)
-    path = tmp_path / "small_random_policy.pt"
-    policy_file.save_policy(actor, path, {"test": "small random weights"})
+    path, _ = make_random_policy(0, 0.02, "small_random_policy.pt", "small random weights")
     return path
 
 
