@@ -208,9 +208,9 @@ class SimNode(Node):
         if change.profile is not None:
             self._apply_profile(change.profile)
         self.cfg = replace(self.cfg, **change.config_fields())  # type: ignore[arg-type]
-        for name in ("obs_noise", "action_noise"):
-            if name in change.other:
-                setattr(self.env, name, change.other[name])
+        noise = {k: v for k, v in change.other.items() if k in ("obs_noise", "action_noise")}
+        if noise:
+            self.env.noise = replace(self.env.noise, **noise)  # type: ignore[arg-type]
         if "duration_s" in change.other:
             self.stepper.set_duration(self.cfg.duration_s)
         changes = change.describe()
