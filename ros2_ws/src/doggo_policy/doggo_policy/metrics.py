@@ -6,7 +6,7 @@ Pure Python + math so that the rig's monitor node and the simulator share one de
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 
 
 def tilt_from_quaternion(q: Sequence[float]) -> float:
@@ -33,24 +33,16 @@ def tilt_from_euler(roll: float, pitch: float, yaw: float = 0.0) -> float:
     return math.acos(min(1.0, max(-1.0, z1[2] / norm)))
 
 
-def eta_sample(reference_tilt: float, robot_tilt: float) -> float | None:
-    """Per-sample balance efficiency (Eq. 9 / 10); None where the reference tilt is zero."""
-    if reference_tilt == 0.0:
-        return None
-    return (reference_tilt - robot_tilt) / reference_tilt
+def eta_percent(reference_tilt: float, robot_tilt: float) -> float | None:
+    """Balance efficiency [%] of a robot against a reference (Eq. 9-12).
 
-
-def eta_of_means(reference_tilts: Iterable[float], robot_tilts: Iterable[float]) -> float | None:
-    """Balance efficiency from mean tilts (Eq. 11 / 12), as a fraction; None if undefined."""
-    ref = list(reference_tilts)
-    rob = list(robot_tilts)
-    if not ref or not rob:
+    ``100 (reference - robot) / reference`` of two tilts, or of their means over a run (Eq. 11 /
+    12: the means, not the mean of per-sample ratios).  The one rule for "undefined": None
+    where the reference is zero or either value is not finite.
+    """
+    if not (math.isfinite(reference_tilt) and math.isfinite(robot_tilt)) or reference_tilt == 0.0:
         return None
-    mean_ref = sum(ref) / len(ref)
-    mean_rob = sum(rob) / len(rob)
-    if mean_ref == 0.0:
-        return None
-    return (mean_ref - mean_rob) / mean_ref
+    return 100.0 * (reference_tilt - robot_tilt) / reference_tilt
 
 
 class RunningEta:
@@ -62,7 +54,7 @@ class RunningEta:
         self.sum_robot = 0.0
 
     def add(self, reference_tilt: float, robot_tilt: float) -> None:
-        """Add one pair of simultaneous tilt samples [rad]."""
+        """Add one pair of simultaneous tilt samples [rad]; a non-finite pair is skipped."""
         if not (math.isfinite(reference_tilt) and math.isfinite(robot_tilt)):
             return
         self.count += 1
@@ -78,7 +70,14 @@ class RunningEta:
         return self.sum_robot / self.count if self.count else float("nan")
 
     @property
-    def eta(self) -> float | None:
-        if not self.count or self.sum_reference == 0.0:
+    def eta_percent(self) -> float | None:
+        """Eq. 11 of the samples so far [%] (:func:`eta_percent` of the means; None before any)."""
+        if not self.count:
             return None
-        return (self.sum_reference - self.sum_robot) / self.sum_reference
+        return eta_percent(self.mean_reference, self.mean_robot)
+
+    @property
+    def eta(self) -> float | None:
+        """:attr:`eta_percent` as a fraction (the unit of the ``/balance/eta_pf`` topic)."""
+        pct = self.eta_percent
+        return None if pct is None else pct / 100.0

@@ -99,7 +99,6 @@ class TiltPairing:
 
     def summary(self) -> dict[str, Any]:
         """Numbers of the summary line (degrees, percent)."""
-        eta = self.eta.eta
         return {
             "pairs": self.eta.count,
             "dropped": self.dropped,
@@ -108,7 +107,7 @@ class TiltPairing:
             "mean_tilt_bench_deg": math.degrees(self.eta.mean_reference)
             if self.eta.count
             else None,
-            "eta_pf_percent": 100.0 * eta if eta is not None else None,
+            "eta_pf_percent": self.eta.eta_percent,
         }
 
 

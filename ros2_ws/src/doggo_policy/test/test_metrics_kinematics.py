@@ -17,8 +17,7 @@ from doggo_policy.kinematics import (
 )
 from doggo_policy.metrics import (
     RunningEta,
-    eta_of_means,
-    eta_sample,
+    eta_percent,
     tilt_from_euler,
     tilt_from_quaternion,
 )
@@ -50,19 +49,26 @@ def test_tilt_from_euler_matches_quaternion_path():
 
 
 def test_eta_formulas_by_hand():
-    assert eta_sample(5.25, 1.55) == pytest.approx((5.25 - 1.55) / 5.25)
-    assert eta_sample(0.0, 1.0) is None
-    assert eta_sample(2.0, 3.0) == pytest.approx(-0.5)  # robot worse than the bench
+    assert eta_percent(5.25, 1.55) == pytest.approx(100 * (5.25 - 1.55) / 5.25)
+    assert eta_percent(2.0, 3.0) == pytest.approx(-50.0)  # robot worse than the bench
+    # One rule for "undefined": a zero reference or a non-finite value gives None.
+    assert eta_percent(0.0, 1.0) is None
+    assert eta_percent(math.nan, 1.0) is None and eta_percent(1.0, math.inf) is None
     # Eq. 11 uses means, not the mean of per-sample ratios.
     ref, rob = [1.0, 3.0], [0.5, 0.5]
-    assert eta_of_means(ref, rob) == pytest.approx((2.0 - 0.5) / 2.0)
-    assert eta_of_means([], []) is None
     run = RunningEta()
+    assert run.eta_percent is None and run.eta is None
     for a, b in zip(ref, rob, strict=True):
         run.add(a, b)
     run.add(math.nan, 1.0)  # ignored
-    assert run.eta == pytest.approx(0.75)
+    assert run.eta_percent == pytest.approx(75.0)
+    per_sample = [100 * (a - b) / a for a, b in zip(ref, rob, strict=True)]
+    assert run.eta_percent != pytest.approx(sum(per_sample) / 2)  # 75, not 66.7
+    assert run.eta == pytest.approx(0.75)  # the /balance/eta_pf topic's fraction
     assert run.count == 2
+    assert (run.mean_reference, run.mean_robot) == (2.0, 0.5)
+    # The running value is the function of the means, bit for bit.
+    assert run.eta_percent == eta_percent(run.mean_reference, run.mean_robot)
 
 
 def test_yaw_removal_keeps_tilt():
