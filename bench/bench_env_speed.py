@@ -30,7 +30,13 @@ def doggo_rate(steps: int, physics_substeps: int | None = None) -> float:
     from doggo_sim.physics.world import SimConfig
 
     cfg = SimConfig() if physics_substeps is None else SimConfig(physics_substeps=physics_substeps)
-    env = DoggoBalanceEnv(episode_seconds=steps / 100.0 + 1, sim_config=cfg)
+    seconds = steps / 100.0 + 1
+    try:
+        from doggo_sim.learning.env_config import EpisodeConfig
+    except ImportError:  # a checkout from before the env's typed configs (--baseline-source)
+        env = DoggoBalanceEnv(episode_seconds=seconds, sim_config=cfg)
+    else:
+        env = DoggoBalanceEnv(episode=EpisodeConfig(seconds=seconds), sim_config=cfg)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = 0.2 * rng.uniform(-1, 1, (steps, 8))

@@ -10,14 +10,16 @@ Prints both eta curves side by side, env steps/s and gradient updates/s; asserts
 from __future__ import annotations
 
 import argparse
-import copy
 import time
 from pathlib import Path
 from tempfile import mkdtemp
 
 import torch
 
-from doggo_sim.learning.train import DEFAULT_CONFIG_PATH, evaluate_eta, load_config, train
+from doggo_sim.learning import monitor
+from doggo_sim.learning.selection import evaluate_eta
+from doggo_sim.learning.train import train
+from doggo_sim.learning.train_config import DEFAULT_CONFIG_PATH, load_config
 
 TARGET = 70.5
 
@@ -28,29 +30,28 @@ class _BudgetSpentError(Exception):
 
 def ours(budget_s: float, eval_every: int, run_dir: Path) -> list[tuple[float, int, float]]:
     """Our default config; returns (wall_s, steps, eta) rows from eval.csv."""
-    cfg = load_config(DEFAULT_CONFIG_PATH, {"eval": {"every_steps": eval_every}})
     # Enough steps that the budget, not the step count, ends the run.
-    cfg["total_steps"] = 10_000_000
-    import doggo_sim.learning.train as tr
-
+    over = {"eval": {"every_steps": eval_every}, "total_steps": 10_000_000}
+    cfg = load_config(DEFAULT_CONFIG_PATH, over)
     start = time.time()
     rows: list[tuple[float, int, float]] = []
-    original = tr.TrainingMonitor.evaluate_now
+    original = monitor.TrainingMonitor.evaluate_now
 
     def watched(self):
         res = original(self)
-        rows.append((time.time() - start, self.num_timesteps, res["eta_pf"]))
-        if res["eta_pf"] >= TARGET or time.time() - start > budget_s:
+        eta = res["eta_pf"] if res["eta_pf"] is not None else float("nan")
+        rows.append((time.time() - start, self.num_timesteps, eta))
+        if eta >= TARGET or time.time() - start > budget_s:
             raise _BudgetSpentError
         return res
 
-    tr.TrainingMonitor.evaluate_now = watched
+    monitor.TrainingMonitor.evaluate_now = watched
     try:
-        train(cfg, run_dir, quiet=True)
+        train(cfg, run_dir, progress=False)
     except _BudgetSpentError:
         pass
     finally:
-        tr.TrainingMonitor.evaluate_now = original
+        monitor.TrainingMonitor.evaluate_now = original
     return rows
 
 
@@ -59,10 +60,11 @@ def stock(budget_s: float, eval_every: int) -> tuple[list[tuple[float, int, floa
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
+    from doggo_sim.learning.curriculum import CurriculumConfig
     from doggo_sim.learning.env import DoggoBalanceEnv
-    from doggo_sim.learning.train import actor_from_sac
+    from doggo_sim.learning.export import actor_from_sac
 
-    env = DoggoBalanceEnv(curriculum=True, obs_noise=0.05, action_noise=0.05)
+    env = DoggoBalanceEnv(curriculum=CurriculumConfig())  # the paper's 5 % noise by default
     model = SAC(
         "MlpPolicy",
         env,
@@ -71,16 +73,8 @@ def stock(budget_s: float, eval_every: int) -> tuple[list[tuple[float, int, floa
         device="cpu",
         verbose=0,
     )
-    eval_cfg = {
-        "env": {
-            "delta_deg_s": 100.0,
-            "epsilon_deg": 90.0,
-            "disturbance": "sine",
-            "obs_noise": 0.05,
-            "action_noise": 0.05,
-        },
-        "eval": {"episodes": 2, "seconds": 10.0},
-    }
+    # The training condition, the paper's noise, two 10 s episodes without delay.
+    eval_cfg = load_config(None, {"eval": {"episodes": 2, "seconds": 10.0, "latency_steps": 0}})
     rows: list[tuple[float, int, float]] = []
     start = time.time()
 
@@ -90,8 +84,9 @@ def stock(budget_s: float, eval_every: int) -> tuple[list[tuple[float, int, floa
                 actor = actor_from_sac(self.model)
                 actor.obs_offset.zero_()
                 actor.obs_scale.fill_(1.0)  # stock SB3 sees raw observations
-                res = evaluate_eta(actor, copy.deepcopy(eval_cfg), seed=0)
-                rows.append((time.time() - start, self.num_timesteps, res["eta_pf"]))
+                res = evaluate_eta(actor, eval_cfg, seed=0)
+                eta = res["eta_pf"] if res["eta_pf"] is not None else float("nan")
+                rows.append((time.time() - start, self.num_timesteps, eta))
             return time.time() - start < budget_s
 
     model.learn(10_000_000, callback=Cb())

@@ -10,7 +10,7 @@ period of theta_z is approximately half of motor period T").  The max is then pi
 at most, so the paper's max (1.9 and 2.0 x its mean) is not reachable by any sine setting; it
 is printed as the residual.  Finally the sim's PF group is run at the fitted settings.
 
-    . scripts/env.sh && python bench/fit_real_conditions.py [--seconds 40]
+    . scripts/env.sh && python bench/fit_real_conditions.py [--duration-s 40]
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from bench_driver.profiles import make_profile
+from doggo_sim import cli
 from doggo_sim.experiments.conditions import NAMED_CONDITIONS, PAPER_TABLE4, Condition
 
 
@@ -54,7 +55,7 @@ def fit(delta: float, target_min: float, target_mean: float) -> tuple[float, flo
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=40.0, help="sim PF run length [s]")
+    cli.add_duration(ap, 40.0, "sim PF run length [s]")
     args = ap.parse_args(argv)
     from doggo_sim.experiments.evaluate import evaluate
 
@@ -72,10 +73,10 @@ def main(argv: list[str] | None = None) -> int:
             f"  commanded tilt min / mean / max {lo:.2f} / {mean:.2f} / {hi:.2f} deg, paper "
             f"{pf.min_deg} / {pf.mean_deg} / {pf.max_deg} (max {100 * (hi / pf.max_deg - 1):+.0f} %)"
         )
-        r = evaluate([Condition(delta, eps, amp, name)], ["PF"], seconds=args.seconds)[0]
+        r = evaluate([Condition(delta, eps, amp, name)], ["PF"], seconds=args.duration_s)[0]
         print(
             f"  sim PF: {r.min_tilt_deg:.2f} / {r.mean_tilt_deg:.2f} / {r.max_tilt_deg:.2f} deg "
-            f"over {args.seconds:g} s"
+            f"over {args.duration_s:g} s"
         )
     return 0
 

@@ -15,7 +15,7 @@ Prints, for each effect the issue of the anchored simulation lists, a measuremen
   with PyBullet's rigid contact (joint chatter);
 * the host's latency: LEVEL's eta_PF at 0-3 periods of observation delay.
 
-    . scripts/env.sh && python bench/observation_effects.py [--seconds 20]
+    . scripts/env.sh && python bench/observation_effects.py [--duration-s 20]
 """
 
 from __future__ import annotations
@@ -28,44 +28,45 @@ import numpy as np
 
 from doggo_policy import contract
 from doggo_policy.actuator import ODRIVE
+from doggo_sim import cli
 from doggo_sim.experiments.baselines import LevelController, level_gains_for
 from doggo_sim.experiments.conditions import NAMED_CONDITIONS, Condition
 from doggo_sim.learning.env import DoggoBalanceEnv
+from doggo_sim.learning.env_config import DisturbanceConfig, EpisodeConfig, NoiseConfig
+from doggo_sim.learning.rollout import run_episode
 from doggo_sim.physics.robot_model import RobotParams
 from doggo_sim.physics.world import SimConfig
 
-NOMINAL = contract.nominal_array()
 TRAIN_CONDITION = Condition(100.0, 90.0)
-SCALE = np.array(contract.ACTION_SCALE_RAD)
 
 
 def episode(cfg: SimConfig, seconds: float, level: bool, latency: int = 0, cond=None) -> dict:
     """One episode (held robot or LEVEL); mean tilts and per-step records."""
     c = cond or NAMED_CONDITIONS["real10"]
-    kw = {} if c.amplitude_m is None else {"amplitude_m": c.amplitude_m}
+    amplitude = {} if c.amplitude_m is None else {"amplitude_m": c.amplitude_m}
     env = DoggoBalanceEnv(
-        delta_deg_s=c.delta_deg_s, epsilon_deg=c.epsilon_deg, episode_seconds=seconds,
-        obs_noise=0.0, action_noise=0.0, sim_config=cfg, obs_latency_steps=latency, **kw,
-    )  # fmt: skip
+        DisturbanceConfig(delta_deg_s=c.delta_deg_s, epsilon_deg=c.epsilon_deg, **amplitude),
+        noise=NoiseConfig(obs_noise=0.0, action_noise=0.0, latency_steps=latency),
+        episode=EpisodeConfig(seconds=seconds),
+        sim_config=cfg,
+    )
     ctrl = LevelController(level_gains_for(latency)) if level else None
-    obs, _ = env.reset(seed=0)
     rec = {"robot": [], "bench": [], "q": [], "dq_true": [], "dq_obs": [], "tau": [], "t": []}
+
+    def record(info: dict) -> None:
+        q, dq = env.world.true_joint_state()
+        for k, v in (("robot", info["tilt_robot_rad"]), ("bench", info["tilt_bench_rad"]),
+                     ("q", q), ("dq_true", dq), ("dq_obs", env.world.joint_states()[1]),
+                     ("tau", env.world.torques.copy()), ("t", info["time_s"])):  # fmt: skip
+            rec[k].append(v)
+
     try:
-        while True:
-            act = np.zeros(8) if ctrl is None else (ctrl(obs) - NOMINAL) / SCALE
-            obs, _, term, trunc, info = env.step(act)
-            q, dq = env.world.true_joint_state()
-            for k, v in (("robot", info["tilt_robot_rad"]), ("bench", info["tilt_bench_rad"]),
-                         ("q", q), ("dq_true", dq), ("dq_obs", env.world.joint_states()[1]),
-                         ("tau", env.world.torques.copy()), ("t", info["time_s"])):  # fmt: skip
-                rec[k].append(v)
-            if term or trunc:
-                break
+        ep = run_episode(env, ctrl, 0, on_step=record)
     finally:
         env.close()
     out = {k: np.array(v) for k, v in rec.items()}
-    out["eta"] = 100 * (1 - out["robot"].mean() / out["bench"].mean())
-    out["ratio"] = out["robot"].mean() / out["bench"].mean()
+    out["eta"] = ep.tilts.eta_percent
+    out["ratio"] = ep.tilts.mean_robot / ep.tilts.mean_reference
     return out
 
 
@@ -164,15 +165,15 @@ def latency(seconds: float) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=20.0)
+    cli.add_duration(ap, 20.0, "simulated seconds per episode")
     ap.add_argument("--belt-stiffness", type=float, default=500.0,
                     help="belt's torsional stiffness at the link [N·m/rad] (docs/actuator.md)")  # fmt: skip
     args = ap.parse_args(argv)
-    encoder_and_pll(args.seconds)
-    reported_torque(args.seconds)
-    belt(args.seconds, args.belt_stiffness)
-    feet(args.seconds)
-    latency(args.seconds)
+    encoder_and_pll(args.duration_s)
+    reported_torque(args.duration_s)
+    belt(args.duration_s, args.belt_stiffness)
+    feet(args.duration_s)
+    latency(args.duration_s)
     return 0
 
 

@@ -12,31 +12,25 @@ deterministic actions. Policies are TorchScript policy files or SB3 checkpoints 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import torch
 
+from doggo_policy.metrics import RunningEta
 from doggo_policy.policy_file import load_policy
-from doggo_sim.learning.train import actor_from_sac, env_nominal, env_scale, load_config, make_env
+from doggo_sim.learning.export import actor_from_sac
+from doggo_sim.learning.rollout import Controller, run_episode, torch_controller
+from doggo_sim.learning.sac_model import make_env
+from doggo_sim.learning.train_config import load_config
 
 
-def policy_actor(path: str) -> Callable[[np.ndarray], np.ndarray]:
-    """obs (contract units) -> env action in [-1, 1] for a policy file or an SB3 ``.zip``."""
+def policy_controller(path: str) -> Controller:
+    """obs (contract units) -> joint targets for a policy file or an SB3 ``.zip``."""
     if path.endswith(".zip"):
         from stable_baselines3 import SAC
 
-        module = actor_from_sac(SAC.load(path, device="cpu"))  # what the export would hold
-    else:
-        module = load_policy(Path(path)).module
-
-    def act(o: np.ndarray) -> np.ndarray:
-        with torch.inference_mode():
-            tgt = module(torch.as_tensor(o, dtype=torch.float32).reshape(1, -1)).numpy()
-        return (tgt.reshape(-1) - env_nominal()) / env_scale()
-
-    return act
+        return torch_controller(actor_from_sac(SAC.load(path, device="cpu")))  # as exported
+    return torch_controller(load_policy(Path(path)).module)
 
 
 def main() -> None:
@@ -49,28 +43,25 @@ def main() -> None:
     torch.set_num_threads(1)
     cfg = load_config(args.config)
     for path in args.policies:
-        act = policy_actor(path)
+        controller = policy_controller(path)
         env = make_env(cfg, seed_offset=777)
-        total = sum_pf = sum_robot = 0.0
+        tilts = RunningEta()
+        total = 0.0
         steps = falls = 0
         try:
             for ep in range(args.episodes):
                 if env.curriculum is not None:
                     env.curriculum.level = args.level  # the draw at reset uses this level
-                obs, _ = env.reset(seed=5000 + ep)
-                done = False
-                while not done:
-                    obs, r, term, trunc, info = env.step(act(obs))
-                    total += r
-                    steps += 1
-                    sum_pf += info["tilt_bench_rad"]
-                    sum_robot += info["tilt_robot_rad"]
-                    falls += int(term)
-                    done = term or trunc
+                episode = run_episode(env, controller, 5000 + ep, tilts=tilts)
+                total += episode.reward
+                steps += episode.steps
+                falls += int(episode.terminated)
         finally:
             env.close()
-        eta = 100.0 * (sum_pf - sum_robot) / sum_pf
-        print(f"{path}: mean reward/step {total / steps:.4f}, eta_PF {eta:.2f} %, falls {falls}")
+        print(
+            f"{path}: mean reward/step {total / steps:.4f}, eta_PF {tilts.eta_percent:.2f} %, "
+            f"falls {falls}"
+        )
 
 
 if __name__ == "__main__":

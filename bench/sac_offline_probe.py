@@ -29,16 +29,11 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
-from doggo_sim.learning.train import (
-    DEFAULT_CONFIG_PATH,
-    NormalizedObservation,
-    actor_from_sac,
-    add_demonstrations,
-    evaluate_eta,
-    load_config,
-    make_env,
-    new_model,
-)
+from doggo_sim.learning.export import actor_from_sac
+from doggo_sim.learning.sac_model import NormalizedObservation, make_env, new_model
+from doggo_sim.learning.selection import evaluate_eta
+from doggo_sim.learning.train_config import DEFAULT_CONFIG_PATH, load_config
+from doggo_sim.learning.warm_start import add_demonstrations
 
 
 class CQLCriticOptimizer:
@@ -116,11 +111,12 @@ def main() -> None:
     for k in range(args.rounds + 1):
         if k:
             model.train(gradient_steps=args.every, batch_size=model.batch_size)
-        res = evaluate_eta(actor_from_sac(model), cfg, seed=int(cfg["seed"]))
+        res = evaluate_eta(actor_from_sac(model), cfg, seed=cfg.seed)
+        eta = math.nan if res["eta_pf"] is None else res["eta_pf"]
         sat, spread = saturation(model)
         gap = getattr(model.critic.optimizer, "last_gap", float("nan"))
         print(
-            f"{k * args.every:7d}  {res['eta_pf']:9.1f}  {res['falls']:5d}  {sat:9.3f}"
+            f"{k * args.every:7d}  {eta:9.1f}  {res['falls']:5d}  {sat:9.3f}"
             f"  {spread:6.3f}  {gap:7.2f}",
             flush=True,
         )

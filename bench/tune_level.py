@@ -6,7 +6,7 @@ default), prints the table of mean tilt and eta_PF (mean over the seeds) and the
 eta_PF.  Falls count as eta_PF = -inf.  Run once per observation delay (``--latency-steps``
 0-3): the results are ``baselines.LEVEL_GAINS_BY_LATENCY``.
 
-    . scripts/env.sh && python bench/tune_level.py [--seconds 20] [--latency-steps 2]
+    . scripts/env.sh && python bench/tune_level.py [--duration-s 20] [--latency-steps 2]
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import argparse
 import math
 import time
 
+from doggo_sim import cli
 from doggo_sim.experiments.evaluate import RunSpec, run_specs
 
 KP = (0.0, 0.5, 1.0, 2.0, 4.0)
@@ -23,14 +24,12 @@ KI = (2.0, 4.0, 8.0, 16.0, 32.0)
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=20.0)
+    cli.add_duration(ap, 20.0, "simulated seconds per run")
     ap.add_argument("--seeds", default="101,102")
     ap.add_argument("--kp", default=",".join(map(str, KP)))
     ap.add_argument("--ki", default=",".join(map(str, KI)))
-    ap.add_argument("--workers", type=int)
-    ap.add_argument(
-        "--latency-steps", type=int, default=0, help="observation delay [control periods]"
-    )
+    cli.add_workers(ap)
+    cli.add_latency(ap)
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     kps = [float(v) for v in args.kp.split(",")]
@@ -41,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
             90.0,
             "LEVEL",
             seed,
-            args.seconds,
+            args.duration_s,
             level_kp=kp,
             level_ki=ki,
             latency_steps=args.latency_steps,
@@ -51,13 +50,13 @@ def main(argv: list[str] | None = None) -> int:
         for seed in seeds
     ]
     t0 = time.perf_counter()
-    results = run_specs(specs, args.workers)
+    results = run_specs(specs, args.workers, not args.no_progress, args.ray_address)
     rows = {}
     for s, r in zip(specs, results, strict=True):
         rows.setdefault((s.level_kp, s.level_ki), []).append(r)
     print(
         f"LEVEL grid at delta=100, eps=90, latency {args.latency_steps} periods, seeds {seeds}, "
-        f"{args.seconds:g} s per run"
+        f"{args.duration_s:g} s per run"
     )
     print(f"{'kp':>5} {'ki':>5} {'tilt[deg]':>9} {'eta_PF[%]':>9} falls")
     best, best_eta = None, -math.inf

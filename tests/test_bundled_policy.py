@@ -44,30 +44,21 @@ def test_no_fall_and_better_than_the_paper_in_every_condition(results):
 def test_stays_level_and_on_the_spot_for_two_minutes(delta):
     """Long runs: a policy that shuffles its feet walks off the bench after a minute or two,
     which the 30 s table cannot see (a candidate with 88 % there fell after 116 s)."""
-    import math
-
-    import numpy as np
-    import torch
-
-    from doggo_policy import contract
     from doggo_sim.learning.env import DoggoBalanceEnv
+    from doggo_sim.learning.env_config import DisturbanceConfig, EpisodeConfig
+    from doggo_sim.learning.rollout import run_episode, torch_controller
 
     policy = load_policy(bundled_policy_path())
-    nominal, scale = contract.nominal_array(), np.array(contract.ACTION_SCALE_RAD)
-    env = DoggoBalanceEnv(delta_deg_s=delta, epsilon_deg=90.0, episode_seconds=120.0)
+    env = DoggoBalanceEnv(
+        DisturbanceConfig(delta_deg_s=delta, epsilon_deg=90.0),
+        episode=EpisodeConfig(seconds=120.0),
+    )
     try:
-        obs, _ = env.reset(seed=0)
-        start = env.world.stance_on_platform()
-        while True:
-            with torch.inference_mode():
-                target = policy.module(torch.as_tensor(obs).reshape(1, -1)).numpy().reshape(-1)
-            obs, _, term, trunc, info = env.step((target - nominal) / scale)
-            assert not term, f"fell or left the platform after {info['time_s']:.1f} s"
-            if trunc:
-                break
-        end = env.world.stance_on_platform()
+        ep = run_episode(env, torch_controller(policy.module), seed=0)
     finally:
         env.close()
-    assert info["episode_eta_pf"] >= 0.8, info["episode_eta_pf"]
-    moved = math.hypot(end[0] - start[0], end[1] - start[1])
+    assert not ep.terminated, f"fell or left the platform after {ep.time_s:.1f} s"
+    assert ep.time_s == pytest.approx(120.0)
+    assert ep.tilts.eta_percent >= 80.0, ep.tilts.eta_percent
+    moved = ep.stance_moved_m
     assert moved < 0.10, f"the robot walked {moved * 100:.1f} cm on the platform in 120 s"

@@ -1,5 +1,7 @@
 # Default SAC training config of the bundled policy (see docs/training.md and
-# docs/experiments.md).
+# docs/experiments.md). These values are also the defaults of
+# doggo_sim.learning.train_config.TrainConfig (a test keeps the two equal); every key at every
+# level is checked when a config is loaded: a misspelt one stops `train` with exit status 2.
 seed: 0
 total_steps: 45000
 env:
@@ -44,6 +46,8 @@ randomization:
   torque_scale: [0.5, 2.0]
 # Amplitude 0.3-1.0 x of the calibrated stroke and epsilon within +-50 deg of 90 deg (40-140 deg,
 # so the demonstrations cover the 45 and 120 deg conditions of Table 1); delta stays at 100 deg/s.
+# promote_eta: the episode eta_PF [%] that raises the level (with no fall; 0: the robot tilted less
+# than the bench).
 curriculum:
   start_level: 0.5
   promote_eta: 0.0

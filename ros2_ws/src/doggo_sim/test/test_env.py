@@ -10,16 +10,22 @@ import pytest
 
 from doggo_policy import contract
 from doggo_sim import ENV_ID
-from doggo_sim.learning.curriculum import (
-    CurriculumConfig,
-    DisturbanceCurriculum,
+from doggo_sim.learning.curriculum import CurriculumConfig, DisturbanceCurriculum
+from doggo_sim.learning.env import REWARD_TERMS, DoggoBalanceEnv
+from doggo_sim.learning.env_config import (
+    DisturbanceConfig,
+    EpisodeConfig,
+    NoiseConfig,
     RandomizationConfig,
+    RewardConfig,
 )
-from doggo_sim.learning.env import DoggoBalanceEnv
+
+QUIET = NoiseConfig(obs_noise=0.0, action_noise=0.0)
+STILL = DisturbanceConfig(mode="off")
 
 
 def test_registered_and_spaces():
-    env = gym.make(ENV_ID, delta_deg_s=80, epsilon_deg=45, disturbance="sine")
+    env = gym.make(ENV_ID, disturbance=DisturbanceConfig(delta_deg_s=80, epsilon_deg=45))
     try:
         obs, info = env.reset(seed=3)
         assert obs.shape == (contract.OBSERVATION_SIZE,)
@@ -35,7 +41,7 @@ def test_registered_and_spaces():
 
 def test_same_seed_same_trajectory():
     def run(seed):
-        env = DoggoBalanceEnv(episode_seconds=1.0)
+        env = DoggoBalanceEnv(episode=EpisodeConfig(seconds=1.0))
         obs, _ = env.reset(seed=seed)
         out = [obs]
         rng = np.random.default_rng(0)
@@ -51,7 +57,7 @@ def test_same_seed_same_trajectory():
 
 
 def test_termination_when_tipped():
-    env = DoggoBalanceEnv(disturbance="off", obs_noise=0, action_noise=0)
+    env = DoggoBalanceEnv(STILL, noise=QUIET)
     try:
         env.reset(seed=0)
         w = env.world
@@ -66,7 +72,7 @@ def test_termination_when_tipped():
 
 
 def test_reward_is_eq2_without_shaping():
-    env = DoggoBalanceEnv(disturbance="off", obs_noise=0, action_noise=0)
+    env = DoggoBalanceEnv(STILL, noise=QUIET)
     try:
         env.reset(seed=0)
         for _ in range(20):
@@ -80,8 +86,8 @@ def test_reward_is_eq2_without_shaping():
 
 
 def test_tilt_weight_shapes_reward():
-    kw = dict(disturbance="sine", obs_noise=0, action_noise=0)
-    e0, e1 = DoggoBalanceEnv(**kw), DoggoBalanceEnv(tilt_weight=10.0, **kw)
+    e0 = DoggoBalanceEnv(noise=QUIET)
+    e1 = DoggoBalanceEnv(noise=QUIET, reward=RewardConfig(tilt_weight=10.0))
     try:
         e0.reset(seed=1)
         e1.reset(seed=1)
@@ -95,8 +101,9 @@ def test_tilt_weight_shapes_reward():
 
 
 def test_slip_weight_charges_the_feet_slip_speed():
-    kw = dict(disturbance="sine", delta_deg_s=200.0, obs_noise=0, action_noise=0)
-    e0, e1 = DoggoBalanceEnv(**kw), DoggoBalanceEnv(slip_weight=3.0, **kw)
+    fast = DisturbanceConfig(delta_deg_s=200.0)
+    e0 = DoggoBalanceEnv(fast, noise=QUIET)
+    e1 = DoggoBalanceEnv(fast, noise=QUIET, reward=RewardConfig(slip_weight=3.0))
     try:
         e0.reset(seed=1)
         e1.reset(seed=1)
@@ -114,14 +121,14 @@ def test_slip_weight_charges_the_feet_slip_speed():
         e0.close()
         e1.close()
     with pytest.raises(ValueError, match="slip_weight"):
-        DoggoBalanceEnv(slip_weight=-1.0)
+        RewardConfig(slip_weight=-1.0)
 
 
 def test_swing_weight_charges_the_legs_swing_from_the_stand_pose():
     from doggo_policy.kinematics import motors_to_leg
 
-    kw = dict(disturbance="sine", obs_noise=0, action_noise=0)
-    e0, e1 = DoggoBalanceEnv(**kw), DoggoBalanceEnv(swing_weight=20.0, **kw)
+    e0 = DoggoBalanceEnv(noise=QUIET)
+    e1 = DoggoBalanceEnv(noise=QUIET, reward=RewardConfig(swing_weight=20.0))
     nominal = contract.NOMINAL_POSITIONS
     stand = [motors_to_leg(nominal[2 * i], nominal[2 * i + 1])[0] for i in range(4)]
     # Each leg swung by turning both motors the same way (theta moves, gamma stays).
@@ -140,14 +147,60 @@ def test_swing_weight_charges_the_legs_swing_from_the_stand_pose():
         e0.close()
         e1.close()
     with pytest.raises(ValueError, match="swing_weight"):
-        DoggoBalanceEnv(swing_weight=float("nan"))
+        RewardConfig(swing_weight=float("nan"))
+
+
+def test_reward_terms_in_info_add_up_to_the_reward():
+    """Each term's signed contribution is in ``info`` (as Gymnasium's MuJoCo envs report
+    theirs); they sum to the reward, and a term with weight 0 contributes exactly 0."""
+    shaped = RewardConfig(tilt_weight=10.0, action_rate_weight=0.1, drift_weight=2.0,
+                          slip_weight=1.0, swing_weight=20.0)  # fmt: skip
+    env = DoggoBalanceEnv(noise=QUIET, reward=shaped)
+    plain = DoggoBalanceEnv(noise=QUIET)
+    rng = np.random.default_rng(0)
+    try:
+        env.reset(seed=2)
+        plain.reset(seed=2)
+        for _ in range(30):
+            a = 0.3 * rng.standard_normal(8)
+            _, r, _, _, info = env.step(a)
+            _, r0, _, _, info0 = plain.step(a)
+            assert sum(info[k] for k in REWARD_TERMS) == pytest.approx(r, abs=1e-12)
+            assert all(info[k] < 0 for k in REWARD_TERMS[3:]), info
+            assert info["reward_tilt"] == pytest.approx(-10.0 * info["tilt_robot_rad"])
+            assert [info0[k] for k in REWARD_TERMS[3:]] == [0.0] * 5
+            assert r0 == 1.0 + info0["reward_orientation"] + info0["reward_position"]
+    finally:
+        env.close()
+        plain.close()
+
+
+def test_episode_eta_is_a_percent_of_the_episode_so_far():
+    from doggo_policy.metrics import RunningEta
+
+    env = DoggoBalanceEnv(noise=QUIET)
+    try:
+        _, info = env.reset(seed=0)
+        assert info["episode_eta_pf"] is None  # no step yet
+        tilts = RunningEta()
+        for _ in range(50):
+            _, _, _, _, info = env.step(np.zeros(8))
+            tilts.add(info["tilt_bench_rad"], info["tilt_robot_rad"])
+        assert info["episode_eta_pf"] == tilts.eta_percent
+        assert -100.0 < info["episode_eta_pf"] < 100.0
+    finally:
+        env.close()
 
 
 def test_bad_settings_raise_clear_errors():
     with pytest.raises(ValueError, match="unknown disturbance"):
-        DoggoBalanceEnv(disturbance="earthquake")
+        DisturbanceConfig(mode="earthquake")
     with pytest.raises(ValueError, match="amplitude_m"):
-        DoggoBalanceEnv(amplitude_m=-0.01)
+        DoggoBalanceEnv(DisturbanceConfig(amplitude_m=-0.01))
+    with pytest.raises(ValueError, match="seconds"):
+        EpisodeConfig(seconds=-1.0)
+    with pytest.raises(ValueError, match="obs_noise"):
+        NoiseConfig(obs_noise=math.inf)
     env = DoggoBalanceEnv()
     try:
         env.reset(seed=0)
@@ -160,10 +213,10 @@ def test_bad_settings_raise_clear_errors():
 
 
 def test_fixed_observation_latency_delays_observations_exactly():
-    """obs_latency_steps k: the observation at step t is the latency-free one of step t - k."""
+    """latency_steps k: the observation at step t is the latency-free one of step t - k."""
 
     def run(k):
-        env = DoggoBalanceEnv(obs_noise=0.0, action_noise=0.0, obs_latency_steps=k)
+        env = DoggoBalanceEnv(noise=NoiseConfig(obs_noise=0.0, action_noise=0.0, latency_steps=k))
         try:
             obs = [env.reset(seed=3)[0]]
             for i in range(12):
@@ -177,14 +230,14 @@ def test_fixed_observation_latency_delays_observations_exactly():
     assert np.array_equal(late[5:], free[3:-2])
     assert not np.array_equal(late[5:], free[5:])
     for bad in (-1, 8, 1.5, True):
-        with pytest.raises(ValueError, match="obs_latency_steps"):
-            DoggoBalanceEnv(obs_latency_steps=bad)
+        with pytest.raises(ValueError, match="latency_steps"):
+            NoiseConfig(latency_steps=bad)
     with pytest.raises(ValueError, match="latency_steps"):
-        DoggoBalanceEnv(randomization=RandomizationConfig(enabled=True, latency_steps=(0, 9)))
+        RandomizationConfig(enabled=True, latency_steps=(0, 9))
 
 
 def test_privileged_state_holds_the_undelayed_measurement_and_episode_parameters():
-    env = DoggoBalanceEnv(obs_noise=0.0, action_noise=0.0, obs_latency_steps=0, trunk_mass_kg=3.4)
+    env = DoggoBalanceEnv(noise=QUIET, episode=EpisodeConfig(trunk_mass_kg=3.4))
     try:
         obs, _ = env.reset(seed=0)
         obs, *_ = env.step(np.zeros(8))
@@ -211,14 +264,14 @@ def test_privileged_state_holds_the_undelayed_measurement_and_episode_parameters
 def test_curriculum_rises_as_policy_copes_and_is_deterministic():
     c = DisturbanceCurriculum(CurriculumConfig(start_level=0.2), seed=4)
     draws = [c.draw(100, 90)]
-    assert c.update(fell=False, eta_pf=0.8) == pytest.approx(0.3)
-    assert c.update(fell=False, eta_pf=0.1) == pytest.approx(0.3)
+    assert c.update(fell=False, eta_pf=80.0) == pytest.approx(0.3)  # percent
+    assert c.update(fell=False, eta_pf=10.0) == pytest.approx(0.3)
     assert c.update(fell=True, eta_pf=None) == pytest.approx(0.1)
     draws.append(c.draw(100, 90))
     c2 = DisturbanceCurriculum(CurriculumConfig(start_level=0.2), seed=4)
     again = [c2.draw(100, 90)]
-    c2.update(False, 0.8)
-    c2.update(False, 0.1)
+    c2.update(False, 80.0)
+    c2.update(False, 10.0)
     c2.update(True, None)
     again.append(c2.draw(100, 90))
     assert draws == again
@@ -228,7 +281,9 @@ def test_curriculum_rises_as_policy_copes_and_is_deterministic():
 
 
 def test_env_curriculum_level_reported():
-    env = DoggoBalanceEnv(curriculum=True, episode_seconds=0.2, obs_noise=0, action_noise=0)
+    env = DoggoBalanceEnv(
+        curriculum=CurriculumConfig(), episode=EpisodeConfig(seconds=0.2), noise=QUIET
+    )
     try:
         _, info = env.reset(seed=0)
         assert info["curriculum_level"] == pytest.approx(0.2)
@@ -237,7 +292,9 @@ def test_env_curriculum_level_reported():
 
 
 def test_domain_randomisation_changes_world():
-    env = DoggoBalanceEnv(randomization=RandomizationConfig(enabled=True), episode_seconds=0.2)
+    env = DoggoBalanceEnv(
+        randomization=RandomizationConfig(enabled=True), episode=EpisodeConfig(seconds=0.2)
+    )
     try:
         env.reset(seed=0)
         m1 = env.world.bullet.getDynamicsInfo(env.world.robot, -1)[0]
@@ -253,7 +310,7 @@ def test_randomised_sensor_scales_multiply_the_observed_velocities_and_torques()
     """Per-episode e_v / e_t factors: the same world state observed through the drawn factors;
     a degenerate range draws nothing, so older configs keep their random streams."""
     base = dict(enabled=True, latency_steps=(0, 0), imu_mount_error_deg=0.0)
-    kw = dict(disturbance="off", obs_noise=0.0, action_noise=0.0, episode_seconds=0.5)
+    kw = dict(disturbance=STILL, noise=QUIET, episode=EpisodeConfig(seconds=0.5))
     plain = DoggoBalanceEnv(randomization=RandomizationConfig(**base), **kw)
     scaled = DoggoBalanceEnv(
         randomization=RandomizationConfig(
@@ -279,11 +336,11 @@ def test_randomised_sensor_scales_multiply_the_observed_velocities_and_torques()
         plain.close()
         scaled.close()
     with pytest.raises(ValueError, match="torque_scale"):
-        DoggoBalanceEnv(randomization=RandomizationConfig(enabled=True, torque_scale=(0.0, 2.0)))
+        RandomizationConfig(enabled=True, torque_scale=(0.0, 2.0))
 
 
 def test_rgb_render():
-    env = DoggoBalanceEnv(render_mode="rgb_array", episode_seconds=0.1)
+    env = DoggoBalanceEnv(render_mode="rgb_array", episode=EpisodeConfig(seconds=0.1))
     try:
         env.reset(seed=0)
         img = env.render()

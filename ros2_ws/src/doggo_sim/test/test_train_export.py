@@ -1,9 +1,10 @@
-"""Trainer plumbing: config, SB3 actor export equals SB3's deterministic policy, resume."""
+"""Trainer plumbing: typed config, SB3 actor export equals SB3's deterministic policy, resume."""
 
 from __future__ import annotations
 
 import csv
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -12,16 +13,12 @@ import yaml
 
 from doggo_policy import contract
 from doggo_policy.policy_file import PolicyFileError, load_policy
-from doggo_sim.learning.train import (
-    EVAL_CSV_COLUMNS,
-    PrivilegedObservation,
-    actor_from_sac,
-    best_eta_in_csv,
-    env_nominal,
-    evaluate_eta,
-    load_config,
-    main,
-)
+from doggo_sim.learning.export import actor_from_sac
+from doggo_sim.learning.sac_model import PrivilegedObservation
+from doggo_sim.learning.selection import EVAL_CSV_COLUMNS, best_eta_in_csv, evaluate_eta
+from doggo_sim.learning.train import main
+from doggo_sim.learning.train_config import DEFAULT_CONFIG_PATH, TrainConfig, load_config
+from doggo_sim.learning.typed_config import ConfigError
 
 
 def _tiny_overrides(tmp_path):
@@ -34,7 +31,15 @@ def _tiny_overrides(tmp_path):
             "buffer_size": 2000,
             "net_arch": [32, 32],
         },
-        "eval": {"every_steps": 200, "episodes": 1, "seconds": 0.5},
+        # No selection conditions, no kept files: each evaluation is one 0.5 s episode.
+        "eval": {
+            "every_steps": 200,
+            "episodes": 1,
+            "seconds": 0.5,
+            "selection_conditions": [],
+            "keep_policies": False,
+            "max_drift_mm_s": None,  # a 300-step policy walks: any row may become the best
+        },
         "checkpoint_every_steps": 200,
         "demonstrations": {
             "controller": "level",
@@ -48,17 +53,66 @@ def _tiny_overrides(tmp_path):
     return path
 
 
-def test_config_rejects_unknown_keys(tmp_path):
+def test_defaults_are_the_committed_yaml():
+    """One set of defaults: the dataclasses' equal the committed train.yaml, key for key."""
+    committed = yaml.safe_load(DEFAULT_CONFIG_PATH.read_text())
+    assert load_config(DEFAULT_CONFIG_PATH) == TrainConfig()
+
+    def leaves(d, prefix=""):
+        for k, v in d.items():
+            yield from leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else [(prefix + k, v)]
+
+    defaults = dict(leaves(TrainConfig().as_dict()))
+    for key, value in leaves(committed):
+        assert defaults[key] == value, key
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("learning_rat: 3\n", "learning_rat"),
+        ("eval: {every_step: 5}\n", "eval.every_step"),
+        ("demonstrations: {bc_step: 5}\n", "demonstrations.bc_step"),
+        ("demonstrations: {level_gains: {kq: 1.0}}\n", "demonstrations.level_gains.kq"),
+        ("sac: {gamma: high}\n", "sac.gamma"),
+        ("randomization: {latency_steps: [0, 1, 2]}\n", "randomization.latency_steps"),
+    ],
+)
+def test_config_rejects_unknown_keys_and_wrong_types_at_every_level(tmp_path, capsys, text, key):
     bad = tmp_path / "bad.yaml"
-    bad.write_text("learning_rat: 3\n")
-    with pytest.raises(ValueError, match="unknown config keys"):
+    bad.write_text(text)
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config(bad)
+    # The console script exits 2 and names the key, before any training.
+    assert main(["--config", str(bad), "--run-dir", str(tmp_path / "run"), "--no-progress"]) == 2
+    assert key in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_actor_learning_rate_scale_is_per_model(tmp_path):
+    """sac.actor_lr_scale is an argument of each model, not a class attribute changed for all."""
+    from stable_baselines3.common.logger import configure
+
+    from doggo_sim.learning.sac_model import new_model, training_env
+
+    cfg = load_config(_tiny_overrides(tmp_path))
+    env = training_env(cfg)
+    a = new_model(cfg.with_overrides({"sac": {"actor_lr_scale": 0.5}}), env)
+    b = new_model(cfg.with_overrides({"sac": {"actor_lr_scale": 0.1}}), env)
+    for m in (a, b):
+        m.set_logger(configure(None, []))  # SB3 logs the rate it sets
+        m._update_learning_rate([m.actor.optimizer, m.critic.optimizer])
+    lr = cfg.sac.learning_rate
+    assert a.actor.optimizer.param_groups[0]["lr"] == pytest.approx(0.5 * lr)
+    assert b.actor.optimizer.param_groups[0]["lr"] == pytest.approx(0.1 * lr)
+    assert a.critic.optimizer.param_groups[0]["lr"] == pytest.approx(lr)
+    env.close()
 
 
 def test_train_export_resume(tmp_path):
     run = tmp_path / "run"
     cfg_path = _tiny_overrides(tmp_path)
-    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--quiet"]) == 0
+    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--no-progress"]) == 0
     for name in ("config.yaml", "eval.csv", "policy.pt", "summary.json"):
         assert (run / name).exists(), name
     assert list((run / "tb").rglob("events*")), "TensorBoard logs written"
@@ -105,7 +159,7 @@ def test_train_export_resume(tmp_path):
     best_before = (run / "best_policy.pt").read_bytes()
     with (run / "eval.csv").open("a") as f:
         f.write("300,1.0,99.000,5.0,0.05,0,nan,99.000,0\n")
-    assert main(["--run-dir", str(run), "--resume", "--total-steps", "400", "--quiet"]) == 0
+    assert main(["--run-dir", str(run), "--resume", "--total-steps", "400", "--no-progress"]) == 0
     import json
 
     summary = json.loads((run / "summary.json").read_text())
@@ -129,7 +183,8 @@ def test_bc_regularized_actor_step_pulls_toward_demonstrations(tmp_path):
     transparent to SB3 (learning rate schedule, state_dict)."""
     from stable_baselines3 import SAC
 
-    from doggo_sim.learning.train import BCRegularizedOptimizer, NormalizedObservation, make_env
+    from doggo_sim.learning.sac_model import NormalizedObservation, make_env
+    from doggo_sim.learning.warm_start import BCRegularizedOptimizer
 
     cfg = load_config(_tiny_overrides(tmp_path))
     env = NormalizedObservation(make_env(cfg))
@@ -170,7 +225,7 @@ def test_selection_conditions_score_the_worst_condition(tmp_path):
     cfg["eval"]["selection_latency_steps"] = [3]
     cfg["eval"]["selection_seconds"] = 0.5
     cfg_path.write_text(yaml.safe_dump(cfg))
-    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--quiet"]) == 0
+    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--no-progress"]) == 0
     import csv
     import json
 
@@ -181,14 +236,15 @@ def test_selection_conditions_score_the_worst_condition(tmp_path):
         assert int(r["falls_all"]) >= int(r["falls"])
     resolved = load_config(run / "config.yaml")
     final = load_policy(run / "policy.pt").module
-    seed = int(resolved["seed"])
+    seed = resolved.seed
     etas = [float(rows[-1]["eta_pf"])]
-    for cond in resolved["eval"]["selection_conditions"]:
+    for cond in resolved.eval.selection_conditions:
         etas.append(evaluate_eta(final, resolved, seed, tuple(cond), 1, 0.5)["eta_pf"])
     etas.append(evaluate_eta(final, resolved, seed, None, 1, 0.5, latency_steps=3)["eta_pf"])
     assert float(rows[-1]["eta_pf_worst"]) == pytest.approx(min(etas), abs=2e-3)
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["best_eta_pf"] == pytest.approx(best_eta_in_csv(run / "eval.csv"), abs=2e-3)
+    best = best_eta_in_csv(run / "eval.csv", resolved.eval.max_drift_mm_s)
+    assert math.isfinite(best) and summary["best_eta_pf"] == pytest.approx(best, abs=2e-3)
 
 
 def test_best_eta_in_csv_reads_files_without_selection_columns(tmp_path):
@@ -209,8 +265,8 @@ def test_drift_limit_makes_rows_ineligible(tmp_path):
         "1500,2.0,90.0,5.0,1.0,0,0.5,88.0,0,3.5\n"
     )
     assert best_eta_in_csv(path) == pytest.approx(88.0)
-    assert best_eta_in_csv(path, {"eval": {"max_drift_mm_s": 1.0}}) == pytest.approx(78.0)
-    assert best_eta_in_csv(path, {"eval": {"max_drift_mm_s": 0.1}}) == -float("inf")
+    assert best_eta_in_csv(path, max_drift_mm_s=1.0) == pytest.approx(78.0)
+    assert best_eta_in_csv(path, max_drift_mm_s=0.1) == -float("inf")
 
 
 class _Jerky(torch.nn.Module):
@@ -219,7 +275,7 @@ class _Jerky(torch.nn.Module):
     def __init__(self, amplitude: float) -> None:
         super().__init__()
         self.amplitude = amplitude
-        self.nominal = torch.tensor(env_nominal(), dtype=torch.float32)
+        self.nominal = torch.tensor(contract.nominal_array(), dtype=torch.float32)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.nominal + self.amplitude * torch.randn(obs.shape[0], 8)
@@ -240,9 +296,9 @@ def test_selection_latencies_enter_every_worst_case(tmp_path, monkeypatch):
     evaluation runs; the wrapper only records what it returned)."""
     import csv
 
-    from doggo_sim.learning import train as train_mod
+    from doggo_sim.learning import selection
 
-    real = train_mod.evaluate_eta
+    real = selection.evaluate_eta
     calls: list[tuple[int | None, float]] = []
 
     def recording(*args, **kwargs):
@@ -250,7 +306,7 @@ def test_selection_latencies_enter_every_worst_case(tmp_path, monkeypatch):
         calls.append((kwargs.get("latency_steps"), res["eta_pf"]))
         return res
 
-    monkeypatch.setattr(train_mod, "evaluate_eta", recording)
+    monkeypatch.setattr(selection, "evaluate_eta", recording)
     cfg_path = _tiny_overrides(tmp_path)
     cfg = yaml.safe_load(cfg_path.read_text())
     cfg["eval"]["selection_latency_steps"] = [2, 5]
@@ -258,7 +314,7 @@ def test_selection_latencies_enter_every_worst_case(tmp_path, monkeypatch):
     cfg["eval"]["keep_policies"] = True
     cfg_path.write_text(yaml.safe_dump(cfg))
     run = tmp_path / "run"
-    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--quiet"]) == 0
+    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--no-progress"]) == 0
     with (run / "eval.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(calls) == 3 * len(rows)
@@ -301,7 +357,7 @@ def test_privileged_critic_actor_sees_only_the_contract_observation(tmp_path):
     cfg["sac"]["privileged_critic"] = True
     cfg["randomization"] = {"enabled": True, "latency_steps": [0, 3]}
     cfg_path.write_text(yaml.safe_dump(cfg))
-    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--quiet"]) == 0
+    assert main(["--config", str(cfg_path), "--run-dir", str(run), "--no-progress"]) == 0
     model = SAC.load(run / "checkpoints" / "latest_model.zip", device="cpu")
     n = contract.OBSERVATION_SIZE
     assert model.observation_space.shape == (2 * n + len(PrivilegedObservation.HIDDEN_OFFSET),)
@@ -334,14 +390,13 @@ def test_privileged_critic_actor_sees_only_the_contract_observation(tmp_path):
         got = load_policy(run / "policy.pt").module(torch.as_tensor(raw)).numpy()
     assert np.max(np.abs(got - expected)) < 1e-5
     # Resume rebuilds the asymmetric policy from the checkpoint.
-    assert main(["--run-dir", str(run), "--resume", "--total-steps", "400", "--quiet"]) == 0
+    assert main(["--run-dir", str(run), "--resume", "--total-steps", "400", "--no-progress"]) == 0
 
 
 def test_evaluation_latency_is_applied(tmp_path):
     """eval.latency_steps delays what the evaluated policy sees: with k periods of delay its
     first k + 1 inputs are all the reset's measurement; without, every one is new (noise)."""
-    cfg = load_config(_tiny_overrides(tmp_path))
-    cfg["eval"]["seconds"] = 0.2
+    cfg = load_config(_tiny_overrides(tmp_path), {"eval": {"seconds": 0.2}})
 
     class Recorder(torch.nn.Module):
         def __init__(self) -> None:
@@ -353,9 +408,8 @@ def test_evaluation_latency_is_applied(tmp_path):
             return torch.as_tensor([contract.NOMINAL_POSITIONS], dtype=torch.float32)
 
     def first_inputs(latency: int) -> list[np.ndarray]:
-        cfg["eval"]["latency_steps"] = latency
         actor = Recorder()
-        evaluate_eta(actor, cfg, 0)
+        evaluate_eta(actor, cfg.with_overrides({"eval": {"latency_steps": latency}}), 0)
         return actor.inputs[:5]
 
     fresh, late = first_inputs(0), first_inputs(3)

@@ -57,7 +57,10 @@ class LevelController:
     """obs (28) -> joint targets (8) with trunk-levelling PI feedback."""
 
     def __init__(
-        self, gains: LevelGains | None = None, robot: RobotParams | None = None, dt: float = 0.01
+        self,
+        gains: LevelGains | None = None,
+        robot: RobotParams | None = None,
+        dt: float = contract.CONTROL_PERIOD_S,
     ) -> None:
         self.gains = gains or LevelGains()
         robot = robot or RobotParams()

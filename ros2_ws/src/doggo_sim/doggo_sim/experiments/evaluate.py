@@ -1,6 +1,6 @@
 """Evaluation runner: groups x vibration conditions -> mean tilts and balance efficiencies.
 
-``python -m doggo_sim.experiments.evaluate --conditions 100:90,50:45 --groups PF,CG,EG --seconds 30``
+``python -m doggo_sim.experiments.evaluate --conditions 100:90,50:45 --groups PF,CG,EG --duration-s 30``
 (``ros2 run doggo_sim evaluate`` on a ROS machine).  Groups:
 
 * ``PF``: the bench platform itself (its mean theta_z);
@@ -34,12 +34,11 @@ import os
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from doggo_policy import contract
+from doggo_policy.metrics import eta_percent
+from doggo_sim import cli
 from doggo_sim.experiments.conditions import (  # noqa: F401  (re-exported: the evaluation's conditions)
     NAMED_CONDITIONS,
     PAPER_CONDITIONS,
@@ -49,6 +48,10 @@ from doggo_sim.experiments.conditions import (  # noqa: F401  (re-exported: the 
     as_condition,
     parse_conditions,
 )
+
+if TYPE_CHECKING:  # the env (pybullet) is imported where a run starts, not with the specs
+    from doggo_sim.learning.env import DoggoBalanceEnv
+    from doggo_sim.learning.rollout import Controller
 
 GROUPS = ("PF", "CG", "EG", "REF19", "LEVEL")
 #: The min / max tilt of a run skips its first seconds (see ``RunResult.min_tilt_deg``).
@@ -116,7 +119,7 @@ def parse_groups(text: str) -> list[str]:
     return groups
 
 
-def _controller(spec: RunSpec):
+def _controller(spec: RunSpec) -> Controller | None:
     """obs -> absolute joint targets, or None for "hold the initial pose"."""
     if spec.group in ("PF", "CG"):
         return None
@@ -136,93 +139,95 @@ def _controller(spec: RunSpec):
     import torch
 
     from doggo_policy.policy_file import bundled_policy_path, load_policy
+    from doggo_sim.learning.rollout import torch_controller
 
     torch.set_num_threads(1)
-    policy = load_policy(spec.policy or bundled_policy_path())
+    return torch_controller(load_policy(spec.policy or bundled_policy_path()).module)
 
-    def act(obs: np.ndarray) -> np.ndarray:
-        with torch.inference_mode():
-            out = policy.module(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))
-        return out.numpy().reshape(-1)
 
-    return act
+def spec_env(spec: RunSpec) -> DoggoBalanceEnv:
+    """The env of one run: its condition, noise (no action noise for a held robot), delay and
+    Fig. 10's variations."""
+    from doggo_sim.learning.env import DoggoBalanceEnv
+    from doggo_sim.learning.env_config import DisturbanceConfig, EpisodeConfig, NoiseConfig
+
+    held = spec.group in ("PF", "CG")
+    amplitude = {} if spec.amplitude_m is None else {"amplitude_m": spec.amplitude_m}
+    return DoggoBalanceEnv(
+        DisturbanceConfig(
+            mode=spec.disturbance,
+            delta_deg_s=spec.delta_deg_s,
+            epsilon_deg=spec.epsilon_deg,
+            ramp_rate_deg_s=spec.ramp_rate_deg_s,
+            **amplitude,
+        ),
+        noise=NoiseConfig(
+            obs_noise=spec.obs_noise,
+            action_noise=0.0 if held else spec.action_noise,
+            latency_steps=spec.latency_steps,
+            velocity_scale=spec.velocity_scale,
+            torque_scale=spec.torque_scale,
+        ),
+        episode=EpisodeConfig(seconds=spec.seconds, trunk_mass_kg=spec.trunk_mass_kg),
+    )
+
+
+class _Extrema:
+    """Smallest / largest robot and bench theta_z after ``after_s``; the series if asked."""
+
+    def __init__(self, after_s: float, record: bool) -> None:
+        self.after_s = after_s
+        self.robot = [math.inf, 0.0]
+        self.bench = [math.inf, 0.0]
+        self.series: dict[str, list[float]] | None = (
+            {"t": [], "robot": [], "bench": []} if record else None
+        )
+
+    def __call__(self, info: dict[str, Any]) -> None:
+        tr, tb = info["tilt_robot_rad"], info["tilt_bench_rad"]
+        if info["time_s"] > self.after_s:
+            self.robot = [min(self.robot[0], tr), max(self.robot[1], tr)]
+            self.bench = [min(self.bench[0], tb), max(self.bench[1], tb)]
+        if self.series is not None:
+            self.series["t"].append(info["time_s"])
+            self.series["robot"].append(math.degrees(tr))
+            self.series["bench"].append(math.degrees(tb))
 
 
 def run_one(spec: RunSpec) -> RunResult:
     """Run one group at one condition in this process."""
-    from doggo_sim.learning.env import DoggoBalanceEnv
+    from doggo_sim.learning.rollout import run_episode
 
     controller = _controller(spec)
-    held = controller is None
-    env = DoggoBalanceEnv(
-        delta_deg_s=spec.delta_deg_s,
-        epsilon_deg=spec.epsilon_deg,
-        disturbance=spec.disturbance,
-        ramp_rate_deg_s=spec.ramp_rate_deg_s,
-        episode_seconds=spec.seconds,
-        obs_noise=spec.obs_noise,
-        action_noise=0.0 if held else spec.action_noise,
-        trunk_mass_kg=spec.trunk_mass_kg,
-        velocity_scale=spec.velocity_scale,
-        torque_scale=spec.torque_scale,
-        obs_latency_steps=spec.latency_steps,
-        **({} if spec.amplitude_m is None else {"amplitude_m": spec.amplitude_m}),
-    )
-    nominal = contract.nominal_array()
-    scale = np.array(contract.ACTION_SCALE_RAD)
-    series: dict[str, list[float]] = {"t": [], "robot": [], "bench": []}
+    after = EXTREMA_AFTER_S if spec.seconds > 2 * EXTREMA_AFTER_S else 0.0
+    extrema = _Extrema(after, spec.record_series)
+    env = spec_env(spec)
     try:
-        obs, _ = env.reset(seed=spec.seed)
-        sum_r = sum_b = 0.0
-        extrema_after = EXTREMA_AFTER_S if spec.seconds > 2 * EXTREMA_AFTER_S else 0.0
-        lo_r = lo_b = math.inf
-        hi_r = hi_b = 0.0
-        n = 0
-        fell_at = bench_at_fall = None
-        while True:
-            if held:
-                action = np.zeros(contract.ACTION_SIZE)
-            else:
-                action = (controller(obs) - nominal) / scale
-            obs, _, term, trunc, info = env.step(action)
-            tr, tb = info["tilt_robot_rad"], info["tilt_bench_rad"]
-            sum_r += tr
-            sum_b += tb
-            if info["time_s"] > extrema_after:
-                lo_r, hi_r = min(lo_r, tr), max(hi_r, tr)
-                lo_b, hi_b = min(lo_b, tb), max(hi_b, tb)
-            n += 1
-            if spec.record_series:
-                series["t"].append(info["time_s"])
-                series["robot"].append(math.degrees(tr))
-                series["bench"].append(math.degrees(tb))
-            if term:
-                fell_at, bench_at_fall = info["time_s"], math.degrees(tb)
-                break
-            if trunc:
-                break
+        ep = run_episode(env, controller, spec.seed, on_step=extrema)
     finally:
         env.close()
-    mean_r, mean_b = sum_r / n, sum_b / n
+    fell_at = ep.time_s if ep.terminated else None
     is_pf = spec.group == "PF"
-    mean = mean_b if is_pf else mean_r
-    eta_pf = None if is_pf or mean_b == 0 else 100.0 * (mean_b - mean_r) / mean_b
+    mean_b = ep.tilts.mean_reference
+    lo, hi = extrema.bench if is_pf else extrema.robot
     return RunResult(
         delta_deg_s=spec.delta_deg_s,
         epsilon_deg=spec.epsilon_deg,
         group=spec.group,
         seed=spec.seed,
-        seconds=n * contract.CONTROL_PERIOD_S if fell_at is not None else spec.seconds,
-        mean_tilt_deg=math.degrees(mean),
+        seconds=ep.steps * contract.CONTROL_PERIOD_S if ep.terminated else spec.seconds,
+        mean_tilt_deg=math.degrees(mean_b if is_pf else ep.tilts.mean_robot),
         mean_bench_tilt_deg=math.degrees(mean_b),
-        eta_pf=eta_pf,
+        eta_pf=None if is_pf else ep.tilts.eta_percent,
         eta_cg=None,
-        fell=fell_at is not None,
+        fell=ep.terminated,
         fell_at_s=fell_at,
-        bench_tilt_at_fall_deg=bench_at_fall,
-        series=series if spec.record_series else None,
-        min_tilt_deg=math.degrees(lo_b if is_pf else lo_r),
-        max_tilt_deg=math.degrees(hi_b if is_pf else hi_r),
+        bench_tilt_at_fall_deg=math.degrees(ep.last_info["tilt_bench_rad"])
+        if ep.terminated
+        else None,
+        series=extrema.series,
+        min_tilt_deg=math.degrees(lo),
+        max_tilt_deg=math.degrees(hi),
         condition=spec.condition,
         amplitude_m=spec.amplitude_m,
     )
@@ -236,8 +241,8 @@ def add_eta_cg(results: list[RunResult]) -> None:
         if r.group in ("PF", "CG"):
             continue
         ref = cg.get(key(r))
-        if ref:
-            r.eta_cg = 100.0 * (ref - r.mean_tilt_deg) / ref
+        if ref is not None:
+            r.eta_cg = eta_percent(ref, r.mean_tilt_deg)
 
 
 def _worker_init() -> None:
@@ -392,23 +397,19 @@ def format_table(results: list[RunResult]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Console entry point ``evaluate``."""
+def _parser() -> argparse.ArgumentParser:
+    """The flags of ``evaluate`` (the shared ones through :mod:`doggo_sim.cli`)."""
     ap = argparse.ArgumentParser(prog="evaluate", description=__doc__.split("\n\n")[0])
-    ap.add_argument(
-        "--conditions",
-        default="100:90",
-        help="DELTA:EPS,..., named ones (real10, real20), 'paper' (Table 1's 18) or 'real' (both)",
-    )
-    ap.add_argument("--groups", default="PF,CG,EG")
-    ap.add_argument("--seconds", type=float, default=30.0)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--policy", help="TorchScript policy file (default: the bundled one)")
-    ap.add_argument("--json", type=Path, help="write results JSON here")
-    ap.add_argument("--workers", type=int, help="parallel processes (default: all cores)")
+    cli.add_conditions(ap)
+    ap.add_argument("--groups", default="PF,CG,EG", help=f"some of {','.join(GROUPS)}")
+    cli.add_duration(ap, 30.0, "simulated seconds per run")
+    cli.add_seed(ap)
+    cli.add_policy(ap)
+    cli.add_json(ap)
+    cli.add_workers(ap)
+    cli.add_latency(ap)
     ap.add_argument("--obs-noise", type=float, default=0.05)
     ap.add_argument("--action-noise", type=float, default=0.05)
-    ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--ref19-model", help="REF19 model file (default: trained once, cached)")
     ap.add_argument(
         "--disturbance",
@@ -420,39 +421,38 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trunk-mass", type=float, help="trunk mass [kg] (Fig. 10)")
     ap.add_argument("--velocity-scale", type=float, default=1.0, help="e_v (Fig. 10)")
     ap.add_argument("--torque-scale", type=float, default=1.0, help="e_t (Fig. 10)")
-    ap.add_argument(
-        "--latency-steps",
-        type=int,
-        default=0,
-        help="observation delay [control periods] between sensing and the controller",
-    )
     ap.add_argument("--series", action="store_true", help="per-sample tilts in the JSON")
-    ap.add_argument("--ray-address", help="run on Ray at this address ('local': start one)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _check(args: argparse.Namespace) -> tuple[list[Condition], list[str]]:
+    """The conditions and groups of the flags; ValueError names a bad flag."""
+    from doggo_sim.learning.env_config import check_latency_steps
+
+    conditions = parse_conditions(args.conditions)
+    groups = parse_groups(args.groups)
+    for name in ("ramp_rate", "velocity_scale", "torque_scale"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"--{name.replace('_', '-')} must be finite and >= 0")
+    if args.trunk_mass is not None and not (args.trunk_mass > 0 and math.isfinite(args.trunk_mass)):
+        raise ValueError("--trunk-mass must be > 0")
+    check_latency_steps("--latency-steps", args.latency_steps)
+    if "EG" in groups:
+        from doggo_policy.policy_file import PolicyFileError, bundled_policy_path, load_policy
+
+        try:
+            load_policy(args.policy or bundled_policy_path())
+        except PolicyFileError as exc:
+            raise ValueError(str(exc)) from None
+    return conditions, groups
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point ``evaluate``."""
+    args = _parser().parse_args(argv)
     try:
-        conditions = parse_conditions(args.conditions)
-        groups = parse_groups(args.groups)
-        if not (args.seconds > 0 and math.isfinite(args.seconds)):
-            raise ValueError("--seconds must be > 0")
-        for name in ("ramp_rate", "velocity_scale", "torque_scale"):
-            v = getattr(args, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"--{name.replace('_', '-')} must be finite and >= 0")
-        if args.trunk_mass is not None and not (
-            args.trunk_mass > 0 and math.isfinite(args.trunk_mass)
-        ):
-            raise ValueError("--trunk-mass must be > 0")
-        from doggo_sim.learning.env import DoggoBalanceEnv
-
-        if not 0 <= args.latency_steps <= DoggoBalanceEnv.MAX_LATENCY_STEPS:
-            raise ValueError(f"--latency-steps must be in [0, {DoggoBalanceEnv.MAX_LATENCY_STEPS}]")
-        if "EG" in groups:
-            from doggo_policy.policy_file import PolicyFileError, bundled_policy_path, load_policy
-
-            try:
-                load_policy(args.policy or bundled_policy_path())
-            except PolicyFileError as exc:
-                raise ValueError(str(exc)) from None
+        conditions, groups = _check(args)
     except ValueError as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         return 2
@@ -460,7 +460,7 @@ def main(argv: list[str] | None = None) -> int:
     results = evaluate(
         conditions,
         groups,
-        seconds=args.seconds,
+        seconds=args.duration_s,
         seed=args.seed,
         policy=args.policy,
         workers=args.workers,

@@ -272,16 +272,14 @@ class Ref19Controller:
 def q_learning(cfg: Ref19Config) -> tuple[np.ndarray, np.ndarray]:
     """Tabular Q-learning in the sim from the kinematic prior; returns (Q, visit counts)."""
     from doggo_sim.learning.env import DoggoBalanceEnv
+    from doggo_sim.learning.env_config import DisturbanceConfig, EpisodeConfig
 
     rng = np.random.default_rng(cfg.seed)
     q = kinematic_prior(cfg)
     visits = np.zeros(q.shape, dtype=np.int64)
-    nominal = contract.nominal_array()
-    scale = np.array(contract.ACTION_SCALE_RAD)
     env = DoggoBalanceEnv(
-        delta_deg_s=cfg.delta_deg_s,
-        epsilon_deg=cfg.epsilon_deg,
-        episode_seconds=cfg.episode_seconds,
+        DisturbanceConfig(delta_deg_s=cfg.delta_deg_s, epsilon_deg=cfg.epsilon_deg),
+        episode=EpisodeConfig(seconds=cfg.episode_seconds),
     )
     try:
         for ep in range(cfg.episodes):
@@ -293,7 +291,7 @@ def q_learning(cfg: Ref19Config) -> tuple[np.ndarray, np.ndarray]:
                     a = int(rng.integers(NUM_ACTIONS))
                 else:
                     a = int(np.argmax(q[s]))
-                obs, _, term, trunc, info = env.step((act.apply(a) - nominal) / scale)
+                obs, _, term, trunc, info = env.step(contract.targets_to_actions(act.apply(a)))
                 s2 = state_index(*attitude_deg(obs), cfg)
                 reward = -math.degrees(info["tilt_robot_rad"])
                 target = reward if term else reward + cfg.gamma * float(np.max(q[s2]))

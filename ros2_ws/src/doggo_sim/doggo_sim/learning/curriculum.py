@@ -1,4 +1,4 @@
-"""Automatic disturbance curriculum (paper Section 2.2) and domain randomisation settings.
+"""Automatic disturbance curriculum (paper Section 2.2).
 
 Schedule (documented in docs/simulation.md):
 
@@ -8,7 +8,7 @@ Schedule (documented in docs/simulation.md):
   rate and interval uniformly within ``delta * (1 +- delta_spread * level)`` and
   ``epsilon +- epsilon_spread_deg * level`` around the training condition.
 * After an episode the level rises by ``step_up`` when the robot coped (did not fall and its
-  episode eta_PF reached ``promote_eta``), falls by ``step_down`` when it fell, and stays
+  episode eta_PF [%] reached ``promote_eta``), falls by ``step_down`` when it fell, and stays
   otherwise.
 * All draws come from one ``random.Random(seed)``: the same seed and the same episode outcomes
   give the same schedule.
@@ -30,7 +30,7 @@ class CurriculumConfig:
     amp_max: float = 1.3
     delta_spread: float = 0.6
     epsilon_spread_deg: float = 40.0
-    promote_eta: float = 0.5
+    promote_eta: float = 50.0  #: episode eta_PF [%] that raises the level
     step_up: float = 0.1
     step_down: float = 0.2
 
@@ -71,31 +71,10 @@ class DisturbanceCurriculum:
         return EpisodeDisturbance(scale, max(1.0, d), min(170.0, max(10.0, e)))
 
     def update(self, fell: bool, eta_pf: float | None) -> float:
-        """Record an episode's outcome; returns the new level."""
+        """Record an episode's outcome (``eta_pf`` in percent); returns the new level."""
         self.episodes += 1
         if fell:
             self.level = max(0.0, self.level - self.cfg.step_down)
         elif eta_pf is not None and eta_pf >= self.cfg.promote_eta:
             self.level = min(1.0, self.level + self.cfg.step_up)
         return self.level
-
-
-@dataclass(frozen=True)
-class RandomizationConfig:
-    """Domain randomisation ranges, drawn once per episode (all off by default)."""
-
-    enabled: bool = False
-    #: Around the rig-facing model's 4.16 kg: the paper's 3 kg robot to a 5.6 kg real one.
-    trunk_mass_kg: tuple[float, float] = (3.0, 5.0)
-    foot_friction: tuple[float, float] = (0.6, 1.1)
-    #: Real / configured torque constant: 8.27/KV with the MN5212's KV within about +-15 %.
-    motor_strength: tuple[float, float] = (0.85, 1.15)
-    #: Factor on the rubber foot's contact stiffness (log-uniform): Shore 40A-80A rubber is
-    #: E = 1.5-8 MPa against the model's 3.6, and Hertz stiffness goes as E^(2/3).
-    foot_stiffness_scale: tuple[float, float] = (0.6, 1.5)
-    latency_steps: tuple[int, int] = (0, 2)  #: observation delay in control periods
-    imu_mount_error_deg: float = 2.0  #: max roll / pitch error of the IMU mount
-    #: Factors on the observed joint velocities and torques (Fig. 10's e_v, e_t: a wrong
-    #: encoder scale or torque constant), log-uniform; drawn only where lo < hi.
-    velocity_scale: tuple[float, float] = (1.0, 1.0)
-    torque_scale: tuple[float, float] = (1.0, 1.0)

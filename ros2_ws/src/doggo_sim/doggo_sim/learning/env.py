@@ -2,19 +2,13 @@
 
 Observation: the contract's 28 numbers (joint positions, velocities, link-side torques, trunk
 quaternion with yaw removed).  Action: 8 numbers in [-1, 1]; joint targets are
-``nominal + phi * a`` (paper Eq. 3 with the stand pose as offset).  Reward: paper Eq. 2,
-``r = 1 - ||o_b - o_b'|| - k ||p_b - p_b'||`` with k = 0.01 (Euler angles and position of the
-trunk before / after the action), plus optional shaping terms of ours that are zero by
-default: ``- tilt_weight * theta_z``, ``- action_rate_weight * ||a - a_prev||^2`` and
-``- drift_weight * d`` (d: horizontal distance of the trunk from the platform centre, m; a
-policy that shuffles its feet walks off the bench) and ``- slip_weight * s`` (s: the feet's summed
-speed along the platform surface, m/s, the immediate cause of that drift) and
-``- swing_weight * sum_legs (theta - theta_stand)^2`` (theta: a leg's virtual leg angle, rad;
-levelling needs only the legs' lengths, and swinging them shuffles the feet).
-The episode terminates when theta_z of the robot >= pi/2 (and, only where ``max_drift_m`` is
-set, when the trunk wanders that far from the platform centre) and is truncated after
-``episode_seconds``.  Noise: multiplicative Gaussian ``obs_noise`` on observations and additive
-``action_noise`` on actions (5 % each by default, as in the paper).
+``nominal + phi * a`` (paper Eq. 3 with the stand pose as offset, ``contract.actions_to_targets``).
+Reward: paper Eq. 2 plus optional shaping terms of ours, zero by default
+(:class:`~doggo_sim.learning.env_config.RewardConfig`); each term's signed contribution is in the
+step's ``info`` as ``reward_<term>`` (as Gymnasium's MuJoCo envs report theirs), so that the
+terms add up to the reward.  Termination, truncation, noise and randomisation: the configs of
+:mod:`doggo_sim.learning.env_config` (5 % observation and action noise by default, as in the
+paper).  ``info["episode_eta_pf"]``: eta_PF [%] of the episode so far (None before a step).
 """
 
 from __future__ import annotations
@@ -27,21 +21,24 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from bench_driver.profiles import DEFAULT_AMPLITUDE_M, MODES, DisturbanceProfile, ProfileConfig
+from bench_driver.profiles import DisturbanceProfile, ProfileConfig
 from doggo_policy import contract
 from doggo_policy.kinematics import motors_to_leg
-from doggo_policy.metrics import tilt_from_quaternion
+from doggo_policy.metrics import RunningEta, tilt_from_quaternion
 from doggo_policy.observation import build_observation
 from doggo_policy.orientation import from_rpy, multiply, normalize, to_rpy
-from doggo_sim.learning.curriculum import (
-    CurriculumConfig,
-    DisturbanceCurriculum,
+from doggo_sim.learning.curriculum import CurriculumConfig, DisturbanceCurriculum
+from doggo_sim.learning.env_config import (
+    MAX_LATENCY_STEPS,
+    DisturbanceConfig,
+    EpisodeConfig,
+    NoiseConfig,
     RandomizationConfig,
+    RewardConfig,
 )
 from doggo_sim.physics.world import DoggoWorld, SimConfig
 
 _NOMINAL = contract.nominal_array()
-_SCALE = np.array(contract.ACTION_SCALE_RAD)
 
 
 def leg_swing(q: np.ndarray) -> list[float]:
@@ -50,6 +47,18 @@ def leg_swing(q: np.ndarray) -> list[float]:
 
 
 _NOMINAL_SWING = leg_swing(_NOMINAL)
+
+#: The ``info`` keys of the reward's terms, in the order they are applied.
+REWARD_TERMS = (
+    "reward_survive",
+    "reward_orientation",
+    "reward_position",
+    "reward_tilt",
+    "reward_action_rate",
+    "reward_drift",
+    "reward_slip",
+    "reward_swing",
+)
 
 
 #: The env observes through the balance node's own observation builder.
@@ -61,102 +70,47 @@ class DoggoBalanceEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 25}
     #: Longest observation delay the env can model [control periods].
-    MAX_LATENCY_STEPS = 7
+    MAX_LATENCY_STEPS = MAX_LATENCY_STEPS
 
     def __init__(
         self,
-        delta_deg_s: float = 100.0,
-        epsilon_deg: float = 90.0,
-        disturbance: str = "sine",
-        amplitude_m: float = DEFAULT_AMPLITUDE_M,
-        noise_m: float = 0.0,
-        ramp_rate_deg_s: float = 1.0,
-        ramp_limit_deg: float = 45.0,
-        random_tilt_deg: float = 5.0,
-        episode_seconds: float = 10.0,
-        settle_seconds: float = 1.0,
-        obs_noise: float = 0.05,
-        action_noise: float = 0.05,
-        reward_k: float = 0.01,
-        tilt_weight: float = 0.0,
-        action_rate_weight: float = 0.0,
-        drift_weight: float = 0.0,
-        slip_weight: float = 0.0,
-        swing_weight: float = 0.0,
-        max_drift_m: float | None = None,
-        curriculum: bool = False,
-        curriculum_config: CurriculumConfig | None = None,
+        disturbance: DisturbanceConfig | None = None,
+        *,
+        reward: RewardConfig | None = None,
+        noise: NoiseConfig | None = None,
         randomization: RandomizationConfig | None = None,
+        episode: EpisodeConfig | None = None,
+        curriculum: CurriculumConfig | None = None,
         sim_config: SimConfig | None = None,
-        trunk_mass_kg: float | None = None,
-        velocity_scale: float = 1.0,
-        torque_scale: float = 1.0,
-        obs_latency_steps: int = 0,
         render_mode: str | None = None,
     ) -> None:
+        """``curriculum``: the disturbance curriculum's settings (None: no curriculum)."""
         super().__init__()
-        if disturbance not in MODES:
-            raise ValueError(f"unknown disturbance {disturbance!r}; expected one of {MODES}")
-        for name, v in (
-            ("episode_seconds", episode_seconds),
-            ("obs_noise", obs_noise),
-            ("action_noise", action_noise),
-            ("settle_seconds", settle_seconds),
-            ("slip_weight", slip_weight),
-            ("swing_weight", swing_weight),
-        ):
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v}")
-        if isinstance(obs_latency_steps, bool) or int(obs_latency_steps) != obs_latency_steps:
-            raise ValueError(f"obs_latency_steps must be an integer, got {obs_latency_steps!r}")
-        if not 0 <= int(obs_latency_steps) <= self.MAX_LATENCY_STEPS:
-            raise ValueError(
-                f"obs_latency_steps must be in [0, {self.MAX_LATENCY_STEPS}], got {obs_latency_steps}"
-            )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}")
+        dist = disturbance or DisturbanceConfig()
+        self.sim_cfg = sim_config or SimConfig()
         self.profile_cfg = ProfileConfig(
-            mode=disturbance,
-            delta_deg_s=delta_deg_s,
-            epsilon_deg=epsilon_deg,
-            amplitude_m=amplitude_m,
-            noise_m=noise_m,
-            ramp_rate_deg_s=ramp_rate_deg_s,
-            ramp_limit_deg=ramp_limit_deg,
-            random_tilt_deg=random_tilt_deg,
-            stroke_limit_m=(sim_config or SimConfig()).bench.stroke_limit_m,
+            mode=dist.mode,
+            delta_deg_s=dist.delta_deg_s,
+            epsilon_deg=dist.epsilon_deg,
+            amplitude_m=dist.amplitude_m,
+            noise_m=dist.noise_m,
+            ramp_rate_deg_s=dist.ramp_rate_deg_s,
+            ramp_limit_deg=dist.ramp_limit_deg,
+            random_tilt_deg=dist.random_tilt_deg,
+            stroke_limit_m=self.sim_cfg.bench.stroke_limit_m,
         )
         DisturbanceProfile(self.profile_cfg)  # validates every setting now, not at reset
-        self.sim_cfg = sim_config or SimConfig()
-        self.episode_steps = max(1, int(round(episode_seconds * self.sim_cfg.control_rate_hz)))
-        self.settle_steps = int(round(settle_seconds * self.sim_cfg.control_rate_hz))
-        self.obs_noise = obs_noise
-        self.action_noise = action_noise
-        self.reward_k = reward_k
-        self.tilt_weight = tilt_weight
-        self.action_rate_weight = action_rate_weight
-        self.drift_weight = drift_weight
-        self.slip_weight = slip_weight
-        self.swing_weight = swing_weight
-        self.max_drift_m = max_drift_m
+        self.reward = reward or RewardConfig()
+        self.noise = noise or NoiseConfig()
         self.randomization = randomization or RandomizationConfig()
-        lo, hi = self.randomization.latency_steps
-        if not 0 <= lo <= hi <= self.MAX_LATENCY_STEPS:
-            raise ValueError(
-                f"randomization latency_steps must satisfy 0 <= lo <= hi <= "
-                f"{self.MAX_LATENCY_STEPS}, got {self.randomization.latency_steps}"
-            )
-        for name in ("velocity_scale", "torque_scale", "foot_stiffness_scale"):
-            lo, hi = getattr(self.randomization, name)
-            if not 0.0 < lo <= hi:
-                raise ValueError(f"randomization {name} must satisfy 0 < lo <= hi, got {(lo, hi)}")
-        self.trunk_mass_kg = trunk_mass_kg
-        self.velocity_scale = velocity_scale
-        self.torque_scale = torque_scale
-        #: Fixed observation delay [control periods] where randomisation is off.
-        self.obs_latency_steps = int(obs_latency_steps)
+        self.episode = episode or EpisodeConfig()
+        rate = self.sim_cfg.control_rate_hz
+        self.episode_steps = max(1, int(round(self.episode.seconds * rate)))
+        self.settle_steps = int(round(self.episode.settle_seconds * rate))
         self.render_mode = render_mode
-        self.curriculum = DisturbanceCurriculum(curriculum_config, seed=0) if curriculum else None
+        self.curriculum = DisturbanceCurriculum(curriculum, seed=0) if curriculum else None
         self.observation_space = gym.spaces.Box(
             -np.inf, np.inf, (contract.OBSERVATION_SIZE,), np.float32
         )
@@ -173,13 +127,21 @@ class DoggoBalanceEnv(gym.Env):
         self._hidden: tuple[float, ...] = self._nominal_hidden()
         self._pose = self.world.trunk_pose()  #: trunk pose after the last step
         self._euler = to_rpy(self._pose[1])  #: its roll, pitch, yaw
-        self._obs_queue: deque[np.ndarray] = deque(maxlen=self.MAX_LATENCY_STEPS + 1)
+        self._obs_queue: deque[np.ndarray] = deque(maxlen=MAX_LATENCY_STEPS + 1)
         self._prev_action = np.zeros(contract.ACTION_SIZE)
-        self._sum_pf = 0.0
-        self._sum_robot = 0.0
+        self._tilts = RunningEta()  #: bench and robot theta_z of this episode's steps
         self._episode_disturbance: dict[str, float] = {}
-        self._terminated = False
         self._fell = False
+
+    @property
+    def obs_noise(self) -> float:
+        """Multiplicative observation noise (``noise.obs_noise``)."""
+        return self.noise.obs_noise
+
+    @property
+    def action_noise(self) -> float:
+        """Additive action noise (``noise.action_noise``)."""
+        return self.noise.action_noise
 
     # ----------------------------------------------------------------------------------------
     def _measure(
@@ -194,8 +156,8 @@ class DoggoBalanceEnv(gym.Env):
             dq = dq + self._pll_noise * self._rng.standard_normal(dq.shape)
         obs = observation_vector(
             q,
-            dq * (self.velocity_scale * self._scales[0]),
-            tau * (self.torque_scale * self._scales[1]),
+            dq * (self.noise.velocity_scale * self._scales[0]),
+            tau * (self.noise.torque_scale * self._scales[1]),
             quat,
         )
         if self.obs_noise > 0:
@@ -224,7 +186,7 @@ class DoggoBalanceEnv(gym.Env):
     def _nominal_hidden(self) -> tuple[float, ...]:
         """Episode parameters without randomisation: (mass, friction, strength, roll, pitch,
         foot stiffness factor)."""
-        mass = self.trunk_mass_kg or self.sim_cfg.robot.trunk_mass_kg
+        mass = self.episode.trunk_mass_kg or self.sim_cfg.robot.trunk_mass_kg
         return (mass, self.sim_cfg.robot.foot_friction, 1.0, 0.0, 0.0, 1.0)
 
     def privileged_state(self) -> np.ndarray:
@@ -245,22 +207,43 @@ class DoggoBalanceEnv(gym.Env):
             "tilt_robot_rad": tilt_robot,
             "tilt_bench_rad": tilt_bench,
             "time_s": self._step * self.sim_cfg.control_dt,
-            "episode_eta_pf": (self._sum_pf - self._sum_robot) / self._sum_pf
-            if self._sum_pf > 0
-            else None,
-            "mean_tilt_robot_rad": self._sum_robot / n,
+            "episode_eta_pf": self._tilts.eta_percent,
+            "mean_tilt_robot_rad": self._tilts.sum_robot / n,
             "curriculum_level": self.curriculum.level if self.curriculum else None,
             **self._episode_disturbance,
         }
+
+    def _draw_episode_parameters(self) -> None:
+        """This episode's robot, sensing errors and delay: drawn where randomisation is on,
+        the fixed settings otherwise."""
+        r = self.randomization
+        if r.enabled:
+            mass = float(self._rng.uniform(*r.trunk_mass_kg))
+            friction = float(self._rng.uniform(*r.foot_friction))
+            strength = float(self._rng.uniform(*r.motor_strength))
+            self.world.set_trunk_mass(mass)
+            self.world.set_friction(friction)
+            self.world.set_motor_strength(strength)
+            foot = self._log_uniform(r.foot_stiffness_scale)
+            self.world.set_foot_stiffness_scale(foot)
+            self._latency = int(self._rng.integers(r.latency_steps[0], r.latency_steps[1] + 1))
+            err = math.radians(r.imu_mount_error_deg)
+            roll, pitch = float(self._rng.uniform(-err, err)), float(self._rng.uniform(-err, err))
+            self._mount = from_rpy(roll, pitch, 0.0)
+            self._hidden = (mass, friction, strength, roll, pitch, foot)
+            self._scales = (self._log_uniform(r.velocity_scale), self._log_uniform(r.torque_scale))
+        else:
+            self._latency = self.noise.latency_steps
+            if self.episode.trunk_mass_kg is not None:
+                self.world.set_trunk_mass(self.episode.trunk_mass_kg)
+            self._hidden = self._nominal_hidden()
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: new disturbance (curriculum / randomisation), settle, observe."""
         if self.curriculum is not None and self._step > 0:
-            fell = self._fell
-            eta = (self._sum_pf - self._sum_robot) / self._sum_pf if self._sum_pf > 0 else None
-            self.curriculum.update(fell, eta)
+            self.curriculum.update(self._fell, self._tilts.eta_percent)
         super().reset(seed=seed)
         if seed is not None or not self._seeded:
             base = 0 if seed is None else int(seed)
@@ -283,27 +266,7 @@ class DoggoBalanceEnv(gym.Env):
             "epsilon_deg": cfg.epsilon_deg,
             "amplitude_m": cfg.amplitude_m,
         }
-        r = self.randomization
-        if r.enabled:
-            mass = float(self._rng.uniform(*r.trunk_mass_kg))
-            friction = float(self._rng.uniform(*r.foot_friction))
-            strength = float(self._rng.uniform(*r.motor_strength))
-            self.world.set_trunk_mass(mass)
-            self.world.set_friction(friction)
-            self.world.set_motor_strength(strength)
-            foot = self._log_uniform(r.foot_stiffness_scale)
-            self.world.set_foot_stiffness_scale(foot)
-            self._latency = int(self._rng.integers(r.latency_steps[0], r.latency_steps[1] + 1))
-            err = math.radians(r.imu_mount_error_deg)
-            roll, pitch = float(self._rng.uniform(-err, err)), float(self._rng.uniform(-err, err))
-            self._mount = from_rpy(roll, pitch, 0.0)
-            self._hidden = (mass, friction, strength, roll, pitch, foot)
-            self._scales = (self._log_uniform(r.velocity_scale), self._log_uniform(r.torque_scale))
-        else:
-            self._latency = self.obs_latency_steps
-            if self.trunk_mass_kg is not None:
-                self.world.set_trunk_mass(self.trunk_mass_kg)
-            self._hidden = self._nominal_hidden()
+        self._draw_episode_parameters()
         # Settle on the platform held at the profile's t = 0 pose, then start its clock.
         self.world.reset(DisturbanceProfile(cfg), frozen=True)
         hold = _NOMINAL.copy()
@@ -311,10 +274,8 @@ class DoggoBalanceEnv(gym.Env):
             self.world.step(hold)
         self.world.start_disturbance()
         self._step = 0
-        self._terminated = False
         self._fell = False
-        self._sum_pf = 0.0
-        self._sum_robot = 0.0
+        self._tilts = RunningEta()
         self._prev_action = np.zeros(contract.ACTION_SIZE)
         self._obs_queue.clear()
         self._pose = self.world.trunk_pose()
@@ -331,51 +292,69 @@ class DoggoBalanceEnv(gym.Env):
             raise ValueError(f"action contains non-finite values: {a.tolist()}")
         # np.minimum / np.maximum: np.clip's Python wrapper costs several times more.
         a = np.minimum(np.maximum(a, -1.0), 1.0)
-        if self.action_noise > 0:
-            a = a + self.action_noise * self._rng.standard_normal(a.shape)
+        if self.noise.action_noise > 0:
+            a = a + self.noise.action_noise * self._rng.standard_normal(a.shape)
             a = np.minimum(np.maximum(a, -1.0), 1.0)
-        pos0 = self._pose[0]
-        eul0 = self._euler
-        self.world.step(_NOMINAL + _SCALE * a)  # the world clamps to the joint limits
+        pos0, eul0 = self._pose[0], self._euler
+        self.world.step(contract.actions_to_targets(a))  # the world clamps to the joint limits
         self._step += 1
         self._pose = pos1, quat1 = self.world.trunk_pose()
-        self._euler = eul1 = to_rpy(quat1)
-        d_eul = [
-            (b - c + math.pi) % (2 * math.pi) - math.pi for b, c in zip(eul1, eul0, strict=True)
-        ]
+        self._euler = to_rpy(quat1)
         tilt = tilt_from_quaternion(quat1)
         tilt_bench = self.world.tilt_bench()
-        self._sum_pf += tilt_bench
-        self._sum_robot += tilt
-        reward = 1.0 - math.sqrt(sum(v * v for v in d_eul)) - self.reward_k * math.dist(pos1, pos0)
-        if self.tilt_weight:
-            reward -= self.tilt_weight * tilt
-        if self.action_rate_weight:
-            reward -= self.action_rate_weight * float(np.sum((a - self._prev_action) ** 2))
-        if self.drift_weight:
-            reward -= self.drift_weight * math.hypot(pos1[0], pos1[1])
-        if self.slip_weight:
-            reward -= self.slip_weight * self.world.foot_slip_speed()
+        self._tilts.add(tilt_bench, tilt)
         joints = self.world.joint_states()  # read once: the swing term and the observation
-        if self.swing_weight:
-            swing = leg_swing(joints[0])
-            reward -= self.swing_weight * sum(
-                (t - t0) ** 2 for t, t0 in zip(swing, _NOMINAL_SWING, strict=True)
-            )
+        reward, terms = self._reward(a, (pos0, pos1), (eul0, self._euler), tilt, joints[0])
         self._prev_action = a
         fell = tilt >= math.pi / 2
-        off_platform = (
-            self.max_drift_m is not None and math.hypot(pos1[0], pos1[1]) > self.max_drift_m
-        )
+        max_drift = self.episode.max_drift_m
+        off_platform = max_drift is not None and math.hypot(pos1[0], pos1[1]) > max_drift
         terminated = fell or off_platform
-        self._terminated = terminated
         self._fell = fell
         truncated = self._step >= self.episode_steps
         obs = self._observe(quat1, joints)
         info = self._info(tilt, tilt_bench)
         info["fell"] = fell
         info["off_platform"] = off_platform
+        info.update(terms)
         return obs, float(reward), terminated, truncated, info
+
+    def _reward(
+        self,
+        a: np.ndarray,
+        positions: tuple[Any, Any],
+        eulers: tuple[Any, Any],
+        tilt: float,
+        q: np.ndarray,
+    ) -> tuple[float, dict[str, float]]:
+        """Eq. 2 minus the shaping terms, and each term's signed contribution (``REWARD_TERMS``).
+
+        A term whose weight is 0 costs nothing to compute and contributes exactly 0.
+        """
+        w = self.reward
+        (pos0, pos1), (eul0, eul1) = positions, eulers
+        d_eul = [
+            (b - c + math.pi) % (2 * math.pi) - math.pi for b, c in zip(eul1, eul0, strict=True)
+        ]
+        orientation = math.sqrt(sum(v * v for v in d_eul))
+        position = w.k * math.dist(pos1, pos0)
+        costs = (
+            w.tilt_weight * tilt if w.tilt_weight else 0.0,
+            w.action_rate_weight * float(np.sum((a - self._prev_action) ** 2))
+            if w.action_rate_weight
+            else 0.0,
+            w.drift_weight * math.hypot(pos1[0], pos1[1]) if w.drift_weight else 0.0,
+            w.slip_weight * self.world.foot_slip_speed() if w.slip_weight else 0.0,
+            w.swing_weight
+            * sum((t - t0) ** 2 for t, t0 in zip(leg_swing(q), _NOMINAL_SWING, strict=True))
+            if w.swing_weight
+            else 0.0,
+        )
+        reward = 1.0 - orientation - position
+        for cost in costs:
+            reward -= cost
+        signed = (1.0, -orientation, -position, *(-c if c else 0.0 for c in costs))
+        return reward, dict(zip(REWARD_TERMS, signed, strict=True))
 
     def render(self) -> np.ndarray | None:
         """rgb_array: a 320x240 image of the robot on the bench (TinyRenderer)."""

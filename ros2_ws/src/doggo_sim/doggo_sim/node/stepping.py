@@ -22,20 +22,28 @@ NO_TRUNCATION_S = 1e7
 
 def build_env(cfg: SimNodeConfig) -> DoggoBalanceEnv:
     """The env exactly as ``evaluate.run_one`` builds it for the EG group."""
+    from doggo_sim.learning.env_config import DisturbanceConfig, EpisodeConfig, NoiseConfig
+
     d = EVALUATE_DEFAULTS
     return DoggoBalanceEnv(
-        delta_deg_s=cfg.delta_deg_s,
-        epsilon_deg=cfg.epsilon_deg,
-        disturbance=cfg.disturbance,
-        amplitude_m=cfg.amplitude_m,
-        noise_m=cfg.noise_m,
-        ramp_rate_deg_s=d.ramp_rate_deg_s,
-        episode_seconds=cfg.episode_seconds if cfg.episode_seconds > 0 else NO_TRUNCATION_S,
-        obs_noise=cfg.obs_noise,
-        action_noise=cfg.action_noise,
-        trunk_mass_kg=d.trunk_mass_kg,
-        velocity_scale=d.velocity_scale,
-        torque_scale=d.torque_scale,
+        DisturbanceConfig(
+            mode=cfg.disturbance,
+            delta_deg_s=cfg.delta_deg_s,
+            epsilon_deg=cfg.epsilon_deg,
+            amplitude_m=cfg.amplitude_m,
+            noise_m=cfg.noise_m,
+            ramp_rate_deg_s=d.ramp_rate_deg_s,
+        ),
+        noise=NoiseConfig(
+            obs_noise=cfg.obs_noise,
+            action_noise=cfg.action_noise,
+            velocity_scale=d.velocity_scale,
+            torque_scale=d.torque_scale,
+        ),
+        episode=EpisodeConfig(
+            seconds=cfg.episode_seconds if cfg.episode_seconds > 0 else NO_TRUNCATION_S,
+            trunk_mass_kg=d.trunk_mass_kg,
+        ),
     )
 
 

@@ -1,0 +1,234 @@
+"""The trainer's configuration: typed sections whose defaults are the committed ``train.yaml``.
+
+``load_config(path, overrides)`` = these defaults <- the YAML file <- overrides, every key at
+every level checked (:class:`~doggo_sim.learning.typed_config.ConfigError` names a wrong one).
+The sections follow the YAML: ``env`` (the training condition, noise and reward shaping, flat as
+in the file), ``curriculum``, ``randomization``, ``sac``, ``eval``, ``demonstrations``.
+``tests`` check that ``TrainConfig()`` equals the committed file, so the two cannot drift.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from doggo_sim.experiments.baselines import LevelGains
+from doggo_sim.learning.curriculum import CurriculumConfig
+from doggo_sim.learning.env_config import (
+    MAX_LATENCY_STEPS,
+    DisturbanceConfig,
+    EpisodeConfig,
+    NoiseConfig,
+    RandomizationConfig,
+    RewardConfig,
+)
+from doggo_sim.learning.typed_config import ConfigError, as_dict, merged
+
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "train.yaml"
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    """``env:``: the training condition, noise, episode and reward shaping of the env."""
+
+    delta_deg_s: float = 100.0
+    epsilon_deg: float = 90.0
+    disturbance: str = "sine"
+    episode_seconds: float = 10.0
+    obs_noise: float = 0.05
+    action_noise: float = 0.05
+    reward_k: float = 0.01
+    tilt_weight: float = 10.0
+    action_rate_weight: float = 0.1
+    drift_weight: float = 2.0
+    slip_weight: float = 0.0
+    swing_weight: float = 20.0
+    max_drift_m: float | None = 0.3
+    curriculum: bool = True
+
+    def disturbance_config(self, condition: tuple[float, float] | None = None) -> DisturbanceConfig:
+        """The bench at the training condition (or at ``condition``: delta, epsilon)."""
+        delta, epsilon = condition or (self.delta_deg_s, self.epsilon_deg)
+        return DisturbanceConfig(
+            mode=self.disturbance, delta_deg_s=float(delta), epsilon_deg=float(epsilon)
+        )
+
+    def reward_config(self) -> RewardConfig:
+        return RewardConfig(
+            k=self.reward_k,
+            tilt_weight=self.tilt_weight,
+            action_rate_weight=self.action_rate_weight,
+            drift_weight=self.drift_weight,
+            slip_weight=self.slip_weight,
+            swing_weight=self.swing_weight,
+        )
+
+    def noise_config(self, latency_steps: int = 0) -> NoiseConfig:
+        return NoiseConfig(
+            obs_noise=self.obs_noise, action_noise=self.action_noise, latency_steps=latency_steps
+        )
+
+    def episode_config(self) -> EpisodeConfig:
+        return EpisodeConfig(seconds=self.episode_seconds, max_drift_m=self.max_drift_m)
+
+    def __post_init__(self) -> None:
+        self.disturbance_config()
+        self.reward_config()
+        self.noise_config()
+        self.episode_config()
+
+
+@dataclass(frozen=True)
+class SacSettings:
+    """``sac:``: SB3 SAC's settings, the network and the warm start's actor learning rate."""
+
+    learning_rate: float = 0.0003
+    buffer_size: int = 300_000
+    learning_starts: int = 500
+    batch_size: int = 256
+    tau: float = 0.005
+    #: 0.8, not 0.99: with 0.99 the critic's action gradient drives the warm-started actor into
+    #: a saturated posture within a few thousand updates (docs/experiments.md).
+    gamma: float = 0.8
+    train_freq: int = 1
+    gradient_steps: int = 1
+    ent_coef: str | float = "auto_0.005"
+    net_arch: tuple[int, ...] = (256, 256)
+    #: The Gaussian head's initial log std (SB3's std ~ 1 only teaches the robot to fall).
+    initial_log_std: float = -2.0
+    #: The actor's learning rate over the critic's (:class:`~.sac_model.WarmStartSAC`).
+    actor_lr_scale: float = 0.1
+    #: Asymmetric actor-critic: the critics also see the undelayed measurement and the
+    #: episode's randomised parameters (PrivilegedObservation); the actor does not.
+    privileged_critic: bool = False
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments SB3's SAC takes as they are."""
+        return {
+            "learning_rate": self.learning_rate,
+            "buffer_size": self.buffer_size,
+            "learning_starts": self.learning_starts,
+            "batch_size": self.batch_size,
+            "tau": self.tau,
+            "gamma": self.gamma,
+            "train_freq": self.train_freq,
+            "gradient_steps": self.gradient_steps,
+            "ent_coef": self.ent_coef,
+        }
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """``eval:``: the periodic deterministic evaluations and the choice of ``best_policy.pt``."""
+
+    every_steps: int = 1500
+    episodes: int = 2
+    seconds: float = 10.0
+    #: Extra (delta_deg_s, epsilon_deg) conditions evaluated with the training condition (one
+    #: episode of ``selection_seconds`` each); best_policy.pt is the fall-free evaluation with
+    #: the best worst-case eta_PF over all of them.
+    selection_conditions: tuple[tuple[float, float], ...] = (
+        (50.0, 45.0),
+        (200.0, 45.0),
+        (200.0, 120.0),
+        (200.0, 90.0),
+    )
+    selection_seconds: float = 10.0
+    #: Observation delays [control periods] at which the training condition is also evaluated
+    #: (one episode of ``selection_seconds`` each) for the worst case.
+    selection_latency_steps: tuple[int, ...] = ()
+    #: Observation delay [control periods] of every evaluation (the rig has 2-3; 0 = none).
+    latency_steps: int = 0
+    #: An evaluation whose trunk walked faster than this [mm/s] on the platform in any of its
+    #: episodes cannot become best_policy.pt (None: no limit).
+    max_drift_mm_s: float | None = 3.0
+    #: Also export every evaluated actor as policies/step_NNNNNNN.pt (about 330 kB each).
+    keep_policies: bool = True
+
+    def __post_init__(self) -> None:
+        for d, e in self.selection_conditions:
+            if not (math.isfinite(d) and math.isfinite(e) and d > 0 and 0 < e < 180):
+                raise ValueError(f"selection_conditions: {[d, e]!r} out of range")
+        for lat in self.selection_latency_steps:
+            if not 0 <= lat <= MAX_LATENCY_STEPS:
+                raise ValueError(f"selection_latency_steps: {lat} outside [0, {MAX_LATENCY_STEPS}]")
+        if self.every_steps <= 0 or self.episodes <= 0:
+            raise ValueError("every_steps and episodes must be > 0")
+
+
+@dataclass(frozen=True)
+class DemonstrationSettings:
+    """``demonstrations:``: the warm start (LEVEL's transitions in the replay buffer before
+    SAC starts, behaviour cloning of the actor, critic-only updates)."""
+
+    controller: str | None = "level"  #: "level" or None (no warm start)
+    steps: int = 20_000
+    action_noise: float = 0.3
+    bc_steps: int = 3000
+    critic_warmup_steps: int = 5000
+    #: LEVEL gains robust to 0-3 periods of latency (bench/tune_level.py).
+    level_gains: LevelGains = field(default_factory=lambda: LevelGains(kp=0.25, ki=8.0))
+    #: Weight of a behaviour-cloning term kept in every SAC actor update (TD3+BC style,
+    #: scaled by the critic's mean |Q| on the demonstrations); 0 = plain SAC.
+    bc_weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.controller not in (None, "level"):
+            raise ValueError(f"unknown demonstration controller {self.controller!r}")
+
+
+#: The training's curriculum: amplitude 0.3-1.0 x the calibrated stroke and epsilon within
+#: +-50 deg of 90 deg (delta stays); the class defaults are those of a plain env.
+TRAINING_CURRICULUM = CurriculumConfig(
+    start_level=0.5, promote_eta=0.0, amp_max=1.0, delta_spread=0.0, epsilon_spread_deg=50.0
+)
+#: The training's domain randomisation (ranges in docs/actuator.md); the class's is off.
+TRAINING_RANDOMIZATION = RandomizationConfig(
+    enabled=True,
+    latency_steps=(0, 3),
+    imu_mount_error_deg=0.5,
+    velocity_scale=(0.5, 2.0),
+    torque_scale=(0.5, 2.0),
+)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The whole training run (the sections' docs say what each holds)."""
+
+    seed: int = 0
+    total_steps: int = 45_000
+    torch_threads: int = 1
+    checkpoint_every_steps: int = 25_000
+    env: EnvSettings = field(default_factory=EnvSettings)
+    curriculum: CurriculumConfig = field(default_factory=lambda: TRAINING_CURRICULUM)
+    randomization: RandomizationConfig = field(default_factory=lambda: TRAINING_RANDOMIZATION)
+    sac: SacSettings = field(default_factory=SacSettings)
+    eval: EvalSettings = field(default_factory=EvalSettings)
+    demonstrations: DemonstrationSettings = field(default_factory=DemonstrationSettings)
+
+    def with_overrides(self, overrides: dict[str, Any]) -> TrainConfig:
+        """A copy with the (nested, checked) settings of ``overrides``."""
+        return merged(self, overrides)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dicts and lists: ``config.yaml`` and the policy file's ``training_config``."""
+        return as_dict(self)
+
+
+def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> TrainConfig:
+    """Defaults <- YAML file <- overrides, every key checked (ConfigError names a bad one)."""
+    cfg = TrainConfig()
+    if path is not None:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: a training config must be a mapping")
+        try:
+            cfg = merged(cfg, data)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+    return merged(cfg, overrides or {})
