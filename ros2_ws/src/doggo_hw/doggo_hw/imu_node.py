@@ -67,6 +67,7 @@ from doggo_policy.ros_util import (
     STALE,
     WARN,
     diagnostic_status,
+    parameter_defaults,
     publish_diagnostics,
 )
 
@@ -179,27 +180,7 @@ class ImuNode(Node):
 
     # -- parameters -----------------------------------------------------------------------------
     def _read_parameters(self) -> ImuNodeConfig:
-        d = ImuNodeConfig()
-        p = {
-            "bus": d.bus,
-            "address": d.address,
-            "rate_hz": d.rate_hz,
-            "frame_id": d.frame_id,
-            "mount_rpy": list(d.mount_rpy),
-            "use_mag": d.use_mag,
-            "calibration_file": d.calibration_file,
-            "gyro_range_dps": d.gyro_range_dps,
-            "accel_range_g": d.accel_range_g,
-            "emulate": d.emulate,
-            "bias_samples": d.bias_samples,
-            "filter_gain": d.filter_gain,
-            "retry_period_s": d.retry_period_s,
-            "diagnostics_period_s": d.diagnostics_period_s,
-            "orientation_stddev": d.orientation_stddev,
-            "angular_velocity_stddev": d.angular_velocity_stddev,
-            "linear_acceleration_stddev": d.linear_acceleration_stddev,
-            "magnetic_field_stddev": d.magnetic_field_stddev,
-        }
+        p = parameter_defaults(ImuNodeConfig())
         values = {name: self.declare_parameter(name, default).value for name, default in p.items()}
         rpy = [float(v) for v in values["mount_rpy"]]
         if len(rpy) != 3:

@@ -5,8 +5,10 @@ Imports rclpy and message packages: use only from node modules, never from the c
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
@@ -191,3 +193,16 @@ def run_node(
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def parameter_defaults(config: Any, **by_name: Any) -> dict[str, Any]:
+    """ROS parameter name -> default, one per field of a node's config dataclass, in field order.
+
+    Tuples become lists (ROS arrays); ``by_name`` replaces a field's default, e.g. with a
+    ``Parameter.Type`` where an empty list would not say the array's type.
+    """
+    defaults = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        defaults[f.name] = list(value) if isinstance(value, tuple) else value
+    return {**defaults, **by_name}

@@ -82,6 +82,7 @@ class RunSpec:
     level_ki: float | None = None
     amplitude_m: float | None = None  #: bench stroke amplitude (None: the calibrated one)
     condition: str | None = None  #: name of a named condition (``real10``, ...)
+    noise_m: float | None = None  #: random-mode stroke noise (None: the profile's default)
 
 
 @dataclass
@@ -152,14 +153,15 @@ def spec_env(spec: RunSpec) -> DoggoBalanceEnv:
     from doggo_sim.learning.env_config import DisturbanceConfig, EpisodeConfig, NoiseConfig
 
     held = spec.group in ("PF", "CG")
-    amplitude = {} if spec.amplitude_m is None else {"amplitude_m": spec.amplitude_m}
+    optional = {"amplitude_m": spec.amplitude_m, "noise_m": spec.noise_m}
+    given = {k: v for k, v in optional.items() if v is not None}
     return DoggoBalanceEnv(
         DisturbanceConfig(
             mode=spec.disturbance,
             delta_deg_s=spec.delta_deg_s,
             epsilon_deg=spec.epsilon_deg,
             ramp_rate_deg_s=spec.ramp_rate_deg_s,
-            **amplitude,
+            **given,
         ),
         noise=NoiseConfig(
             obs_noise=spec.obs_noise,

@@ -17,15 +17,8 @@ from typing import Any
 import yaml
 
 from doggo_sim.experiments.baselines import LevelGains
+from doggo_sim.learning import env_config
 from doggo_sim.learning.curriculum import CurriculumConfig
-from doggo_sim.learning.env_config import (
-    MAX_LATENCY_STEPS,
-    DisturbanceConfig,
-    EpisodeConfig,
-    NoiseConfig,
-    RandomizationConfig,
-    RewardConfig,
-)
 from doggo_sim.learning.typed_config import ConfigError, as_dict, merged
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "train.yaml"
@@ -50,15 +43,17 @@ class EnvSettings:
     max_drift_m: float | None = 0.3
     curriculum: bool = True
 
-    def disturbance_config(self, condition: tuple[float, float] | None = None) -> DisturbanceConfig:
+    def disturbance_config(
+        self, condition: tuple[float, float] | None = None
+    ) -> env_config.DisturbanceConfig:
         """The bench at the training condition (or at ``condition``: delta, epsilon)."""
         delta, epsilon = condition or (self.delta_deg_s, self.epsilon_deg)
-        return DisturbanceConfig(
+        return env_config.DisturbanceConfig(
             mode=self.disturbance, delta_deg_s=float(delta), epsilon_deg=float(epsilon)
         )
 
-    def reward_config(self) -> RewardConfig:
-        return RewardConfig(
+    def reward_config(self) -> env_config.RewardConfig:
+        return env_config.RewardConfig(
             k=self.reward_k,
             tilt_weight=self.tilt_weight,
             action_rate_weight=self.action_rate_weight,
@@ -67,13 +62,13 @@ class EnvSettings:
             swing_weight=self.swing_weight,
         )
 
-    def noise_config(self, latency_steps: int = 0) -> NoiseConfig:
-        return NoiseConfig(
+    def noise_config(self, latency_steps: int = 0) -> env_config.NoiseConfig:
+        return env_config.NoiseConfig(
             obs_noise=self.obs_noise, action_noise=self.action_noise, latency_steps=latency_steps
         )
 
-    def episode_config(self) -> EpisodeConfig:
-        return EpisodeConfig(seconds=self.episode_seconds, max_drift_m=self.max_drift_m)
+    def episode_config(self) -> env_config.EpisodeConfig:
+        return env_config.EpisodeConfig(seconds=self.episode_seconds, max_drift_m=self.max_drift_m)
 
     def __post_init__(self) -> None:
         self.disturbance_config()
@@ -154,8 +149,10 @@ class EvalSettings:
             if not (math.isfinite(d) and math.isfinite(e) and d > 0 and 0 < e < 180):
                 raise ValueError(f"selection_conditions: {[d, e]!r} out of range")
         for lat in self.selection_latency_steps:
-            if not 0 <= lat <= MAX_LATENCY_STEPS:
-                raise ValueError(f"selection_latency_steps: {lat} outside [0, {MAX_LATENCY_STEPS}]")
+            if not 0 <= lat <= env_config.MAX_LATENCY_STEPS:
+                raise ValueError(
+                    f"selection_latency_steps: {lat} outside [0, {env_config.MAX_LATENCY_STEPS}]"
+                )
         if self.every_steps <= 0 or self.episodes <= 0:
             raise ValueError("every_steps and episodes must be > 0")
 
@@ -187,7 +184,7 @@ TRAINING_CURRICULUM = CurriculumConfig(
     start_level=0.5, promote_eta=0.0, amp_max=1.0, delta_spread=0.0, epsilon_spread_deg=50.0
 )
 #: The training's domain randomisation (ranges in docs/actuator.md); the class's is off.
-TRAINING_RANDOMIZATION = RandomizationConfig(
+TRAINING_RANDOMIZATION = env_config.RandomizationConfig(
     enabled=True,
     latency_steps=(0, 3),
     imu_mount_error_deg=0.5,
@@ -206,7 +203,9 @@ class TrainConfig:
     checkpoint_every_steps: int = 25_000
     env: EnvSettings = field(default_factory=EnvSettings)
     curriculum: CurriculumConfig = field(default_factory=lambda: TRAINING_CURRICULUM)
-    randomization: RandomizationConfig = field(default_factory=lambda: TRAINING_RANDOMIZATION)
+    randomization: env_config.RandomizationConfig = field(
+        default_factory=lambda: TRAINING_RANDOMIZATION
+    )
     sac: SacSettings = field(default_factory=SacSettings)
     eval: EvalSettings = field(default_factory=EvalSettings)
     demonstrations: DemonstrationSettings = field(default_factory=DemonstrationSettings)

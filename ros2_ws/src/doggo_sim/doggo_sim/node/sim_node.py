@@ -171,28 +171,8 @@ class SimNode(Node):
 
     # -- parameters -----------------------------------------------------------------------------
     def _declare_parameters(self) -> SimNodeConfig:
-        d = SimNodeConfig()
-        p = {
-            "delta_deg_s": d.delta_deg_s,
-            "epsilon_deg": d.epsilon_deg,
-            "disturbance": d.disturbance,
-            "amplitude_m": d.amplitude_m,
-            "noise_m": d.noise_m,
-            "seed": d.seed,
-            "obs_noise": d.obs_noise,
-            "action_noise": d.action_noise,
-            "lockstep": d.lockstep,
-            "lockstep_timeout_s": d.lockstep_timeout_s,
-            "real_time_factor": d.real_time_factor,
-            "duration_s": d.duration_s,
-            "episode_seconds": d.episode_seconds,
-            "startup_timeout_s": d.startup_timeout_s,
-            "start_delay_s": d.start_delay_s,
-            # By type: an empty list would declare a byte array (unset: d.wait_for_nodes).
-            "wait_for_nodes": Parameter.Type.STRING_ARRAY,
-            "diagnostics_period_s": d.diagnostics_period_s,
-            "summary_json": d.summary_json,
-        }
+        # By type: an empty list would declare a byte array (unset: the config's wait_for_nodes).
+        p = ros_util.parameter_defaults(SimNodeConfig(), wait_for_nodes=Parameter.Type.STRING_ARRAY)
         values = {
             name: self.declare_parameter(name, default, descriptor(name)).value
             for name, default in p.items()

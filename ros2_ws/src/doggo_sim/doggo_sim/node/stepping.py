@@ -7,11 +7,13 @@ Sim time runs on across episodes and jumps by the settle time at each reset.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
 from rclpy.impl.rcutils_logger import RcutilsLogger
 
+from doggo_sim.experiments.evaluate import spec_env
 from doggo_sim.learning.env import DoggoBalanceEnv
 from doggo_sim.node.parameters import EVALUATE_DEFAULTS, SimNodeConfig
 from doggo_sim.node.summary import RunCounters
@@ -22,29 +24,19 @@ NO_TRUNCATION_S = 1e7
 
 def build_env(cfg: SimNodeConfig) -> DoggoBalanceEnv:
     """The env exactly as ``evaluate.run_one`` builds it for the EG group."""
-    from doggo_sim.learning.env_config import DisturbanceConfig, EpisodeConfig, NoiseConfig
-
-    d = EVALUATE_DEFAULTS
-    return DoggoBalanceEnv(
-        DisturbanceConfig(
-            mode=cfg.disturbance,
-            delta_deg_s=cfg.delta_deg_s,
-            epsilon_deg=cfg.epsilon_deg,
-            amplitude_m=cfg.amplitude_m,
-            noise_m=cfg.noise_m,
-            ramp_rate_deg_s=d.ramp_rate_deg_s,
-        ),
-        noise=NoiseConfig(
-            obs_noise=cfg.obs_noise,
-            action_noise=cfg.action_noise,
-            velocity_scale=d.velocity_scale,
-            torque_scale=d.torque_scale,
-        ),
-        episode=EpisodeConfig(
-            seconds=cfg.episode_seconds if cfg.episode_seconds > 0 else NO_TRUNCATION_S,
-            trunk_mass_kg=d.trunk_mass_kg,
-        ),
+    seconds = cfg.episode_seconds if cfg.episode_seconds > 0 else NO_TRUNCATION_S
+    spec = replace(
+        EVALUATE_DEFAULTS,
+        delta_deg_s=cfg.delta_deg_s,
+        epsilon_deg=cfg.epsilon_deg,
+        disturbance=cfg.disturbance,
+        seconds=seconds,
+        obs_noise=cfg.obs_noise,
+        action_noise=cfg.action_noise,
+        amplitude_m=cfg.amplitude_m,
+        noise_m=cfg.noise_m,
     )
+    return spec_env(spec)
 
 
 class StepOutputs(Protocol):

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from bench_driver.profiles import ProfileConfig
+from doggo_policy.metrics import eta_percent
 
 #: Command latencies kept for the percentiles (the most recent ones).
 LATENCY_WINDOW = 5000
@@ -94,9 +95,7 @@ def run_summary(
         "latency_samples": len(c.latencies_ms),
         "mean_tilt_robot_deg": math.degrees(c.sum_robot / n),
         "mean_tilt_bench_deg": math.degrees(c.sum_bench / n),
-        "eta_pf_percent": 100.0 * (c.sum_bench - c.sum_robot) / c.sum_bench
-        if c.sum_bench > 0
-        else None,
+        "eta_pf_percent": eta_percent(c.sum_bench / n, c.sum_robot / n),
         "disturbance": profile.mode,
         "delta_deg_s": profile.delta_deg_s,
         "epsilon_deg": profile.epsilon_deg,
