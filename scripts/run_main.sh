@@ -64,7 +64,7 @@ if [ -z "$POLICY" ]; then
   POLICY=$(python -c 'from doggo_policy.policy_file import bundled_policy_path; print(bundled_policy_path())')
   if [ ! -f "$POLICY" ]; then
     log "no trained policy is bundled: $POLICY does not exist."
-    log "Train one (ros2 run doggo_sim train / python -m doggo_sim.learning.train) and bundle it, or pass --policy FILE."
+    log "Train one (ros2 run doggo_sim train) and bundle it, or pass --policy FILE."
     exit 3
   fi
 fi

@@ -54,13 +54,42 @@ def stamp_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
+def _check_bag_records_every_period(bag: Path) -> None:
+    """The bag: every topic the sim publishes, every control period on the control topics."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    stamps: dict[str, list[int]] = {}
+    counts: dict[str, int] = {}
+    with Reader(bag) as reader:
+        topics = {c.topic for c in reader.connections}
+        for key in (*SIM_TOPICS, "joint_commands"):
+            assert contract.topic(key) in topics, (key, sorted(topics))
+        wanted = [
+            c
+            for c in reader.connections
+            if c.topic in (contract.topic("joint_states"), contract.topic("joint_commands"))
+        ]
+        for conn, _t, raw in reader.messages(connections=wanted):
+            msg = typestore.deserialize_cdr(raw, conn.msgtype)
+            stamps.setdefault(conn.topic, []).append(stamp_ns(msg.header.stamp))
+        for c in reader.connections:
+            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
+    for key in ("joint_states", "joint_commands"):
+        st = np.array(sorted(stamps[contract.topic(key)]))
+        assert PERIODS - EDGE <= len(st) <= PERIODS + 1 + EDGE, (key, len(st))
+        assert len(np.unique(st)) == len(st), f"duplicate stamps on {key}"
+        gaps = np.diff(st)
+        assert np.all(gaps == PERIOD_NS), f"{key}: missing periods at {st[:-1][gaps != PERIOD_NS]}"
+    for key in ("imu", "bench_imu", "bench_joint_states", "clock"):
+        assert counts[contract.topic(key)] >= PERIODS - EDGE, (key, counts)
+
+
 # -------------------------------------------------------------------------------------------
 # (a) the closed loop reproduces evaluate's EG group, and the bag is complete
 # -------------------------------------------------------------------------------------------
 def test_closed_loop_matches_evaluate_and_records_every_period(ros, policy_path, tmp_path):
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
-
     from doggo_sim.experiments.evaluate import RunSpec, run_one
 
     seed = 0
@@ -121,32 +150,7 @@ def test_closed_loop_matches_evaluate_and_records_every_period(ros, policy_path,
     )
     assert abs(tm["eta_pf_percent"] - ref.eta_pf) < 2.0, (tm, ref)
 
-    # The bag: every topic the sim publishes, every control period on the control topics.
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    stamps: dict[str, list[int]] = {}
-    counts: dict[str, int] = {}
-    with Reader(bag) as reader:
-        topics = {c.topic for c in reader.connections}
-        for key in (*SIM_TOPICS, "joint_commands"):
-            assert contract.topic(key) in topics, (key, sorted(topics))
-        wanted = [
-            c
-            for c in reader.connections
-            if c.topic in (contract.topic("joint_states"), contract.topic("joint_commands"))
-        ]
-        for conn, _t, raw in reader.messages(connections=wanted):
-            msg = typestore.deserialize_cdr(raw, conn.msgtype)
-            stamps.setdefault(conn.topic, []).append(stamp_ns(msg.header.stamp))
-        for c in reader.connections:
-            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
-    for key in ("joint_states", "joint_commands"):
-        st = np.array(sorted(stamps[contract.topic(key)]))
-        assert PERIODS - EDGE <= len(st) <= PERIODS + 1 + EDGE, (key, len(st))
-        assert len(np.unique(st)) == len(st), f"duplicate stamps on {key}"
-        gaps = np.diff(st)
-        assert np.all(gaps == PERIOD_NS), f"{key}: missing periods at {st[:-1][gaps != PERIOD_NS]}"
-    for key in ("imu", "bench_imu", "bench_joint_states", "clock"):
-        assert counts[contract.topic(key)] >= PERIODS - EDGE, (key, counts)
+    _check_bag_records_every_period(bag)
 
 
 # -------------------------------------------------------------------------------------------

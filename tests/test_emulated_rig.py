@@ -106,6 +106,11 @@ def _plant_vs_driver(tmp_path: Path, plant_cls) -> tuple[list[str], dict]:
         sim.stop()
         sim.world.close()
         rclpy.try_shutdown(context=ctx)
+    return _compare(js, snap, targets)
+
+
+def _compare(js, snap, targets: list[float]) -> tuple[list[str], dict]:
+    """The driver's /joint_states against the sim's joints: (failures, figures)."""
     by_name = dict(zip(js.name, zip(js.position, js.effort, strict=True), strict=True))
     failures = []
     figures = {}

@@ -96,6 +96,8 @@ OFFLINE_TOOLS = [
     ("doggo_hw", "level_imu", "--mount-rpy"),
     ("doggo_hw", "odrive_setup", "--serial"),
     ("doggo_sim", "emulated_rig", "offline launcher"),
+    ("doggo_sim", "train_posture_q", "--episodes"),
+    ("bench_driver", "gen_firmware_header", "--check"),
 ]
 
 

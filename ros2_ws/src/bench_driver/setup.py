@@ -30,6 +30,7 @@ setup(
     entry_points={
         "console_scripts": [
             "bench_node = bench_driver.bench_node:main",
+            "gen_firmware_header = bench_driver.gen_firmware_header:main",
         ],
     },
 )

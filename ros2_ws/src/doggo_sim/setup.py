@@ -31,6 +31,7 @@ setup(
             "emulated_rig = doggo_sim.emulation.rig:main",
             "report = doggo_sim.experiments.report:main",
             "rig_table4 = doggo_sim.experiments.rig_table4:main",
+            "train_posture_q = doggo_sim.experiments.posture_q:main",
         ],
     },
 )

@@ -2,8 +2,8 @@
 
 Usage::
 
-    python -m bench_driver.gen_firmware_header          # rewrite the header
-    python -m bench_driver.gen_firmware_header --check  # exit 1 if the committed one drifted
+    ros2 run bench_driver gen_firmware_header          # rewrite the header
+    ros2 run bench_driver gen_firmware_header --check  # exit 1 if the committed one drifted
 """
 
 from __future__ import annotations
@@ -192,7 +192,7 @@ def generate_header() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Write the header, or with ``--check`` compare it with the committed one."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="gen_firmware_header", description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if the header is out of date")
     ap.add_argument("--output", type=Path, default=HEADER_PATH)
     a = ap.parse_args(argv)
@@ -200,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.check:
         current = a.output.read_text(encoding="utf-8") if a.output.exists() else ""
         if current != text:
-            print(f"{a.output} is out of date: run python -m bench_driver.gen_firmware_header")
+            print(f"{a.output} is out of date: run ros2 run bench_driver gen_firmware_header")
             return 1
         print(f"{a.output} is up to date")
         return 0

@@ -25,7 +25,7 @@ def ino_code() -> str:
 
 def test_committed_header_matches_spec() -> None:
     assert gen.HEADER_PATH.read_text(encoding="utf-8") == gen.generate_header(), (
-        "protocol_generated.h drifted: run python -m bench_driver.gen_firmware_header"
+        "protocol_generated.h drifted: run ros2 run bench_driver gen_firmware_header"
     )
     assert gen.main(["--check"]) == 0
 

@@ -1,5 +1,5 @@
 # Identity MPU9250 calibration (no correction); replace with the output of
-# python -m doggo_hw.calibrate_imu --output imu_calibration.yaml
+# ros2 run doggo_hw calibrate_imu --output imu_calibration.yaml
 version: 1
 frame: sensor (MPU9250 accel/gyro axes, before mount_rpy)
 accel_offset_m_s2: [0.0, 0.0, 0.0]

@@ -1,5 +1,5 @@
 # imu_node parameters (doggo_hw.imu_node; documented in its module docstring).
-# Use: python -m doggo_hw.imu_node --ros-args --params-file config/imu_node.yaml
+# Use: ros2 run doggo_hw imu_node --ros-args --params-file config/imu_node.yaml
 imu_node:
   ros__parameters:
     bus: 1                    # /dev/i2c-1 on the Raspberry Pi
@@ -8,7 +8,7 @@ imu_node:
     frame_id: imu_link        # contract.IMU_FRAME_ID
     mount_rpy: [0.0, 0.0, 0.0]  # chip rotation in imu_link [rad], readings are rotated by it
     use_mag: false            # balance needs no yaw; motors disturb the magnetometer
-    calibration_file: ""      # YAML from `python -m doggo_hw.calibrate_imu`
+    calibration_file: ""      # YAML from `ros2 run doggo_hw calibrate_imu`
     gyro_range_dps: 2000      # 250, 500, 1000, 2000
     accel_range_g: 8          # 2, 4, 8, 16
     bias_samples: 200         # gyro bias averaged at start while still (0 = from calibration)

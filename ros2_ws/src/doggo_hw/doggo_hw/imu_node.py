@@ -19,13 +19,13 @@ orientation roll/pitch 0.02 rad; yaw (0.1 rad)^2 with the magnetometer, and
 Parameters: ``bus`` (1), ``address`` (0x68 = 104), ``rate_hz`` (200; also sets SMPLRT_DIV),
 ``frame_id`` (contract.IMU_FRAME_ID), ``mount_rpy`` ([0, 0, 0] rad: the chip's rotation in
 ``imu_link``, readings are rotated by it), ``use_mag`` (false), ``calibration_file`` ("" = none;
-YAML from ``python -m doggo_hw.calibrate_imu``), ``gyro_range_dps`` (2000), ``accel_range_g``
+YAML from ``ros2 run doggo_hw calibrate_imu``), ``gyro_range_dps`` (2000), ``accel_range_g``
 (8), ``bias_samples`` (200; 0 = use the calibration file's gyro bias), ``filter_gain`` (0.5),
 ``retry_period_s`` (1.0), ``diagnostics_period_s`` (1.0), and ``emulate`` (""): a preset name of
 :mod:`doggo_hw.mpu9250_emulator` ("still", "tilted", "sway", "tumble", "missing") makes the
 node use the emulated bus, on wall-clock time, instead of opening ``/dev/i2c-<bus>``; so the
 node runs on a machine without the hardware:
-``python -m doggo_hw.imu_node --ros-args -p emulate:=still``.
+``ros2 run doggo_hw imu_node --ros-args -p emulate:=still``.
 
 Injection: :class:`ImuNode` and :func:`run` take a ``bus_factory(config) -> SMBus-like`` (e.g.
 an emulator whose motion comes from a physics simulation).

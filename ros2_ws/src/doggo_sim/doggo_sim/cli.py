@@ -95,8 +95,20 @@ def add_json(ap: argparse.ArgumentParser, required: bool = False) -> None:
     ap.add_argument("--json", type=Path, required=required, help="write the result JSON here")
 
 
+def add_output_dir(ap: argparse.ArgumentParser, flag: str, default: Path, what: str) -> None:
+    """``--out-dir`` (a report) or ``--run-dir`` (a training run): the directory a tool writes."""
+    if flag not in ("--out-dir", "--run-dir"):
+        raise ValueError(f"output directories are --out-dir or --run-dir, not {flag}")
+    ap.add_argument(flag, type=Path, default=default, help=what)
+
+
+def add_progress(ap: argparse.ArgumentParser) -> None:
+    """``--no-progress``."""
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def add_workers(ap: argparse.ArgumentParser) -> None:
     """``--workers``, ``--ray-address``, ``--no-progress``."""
     ap.add_argument("--workers", type=int, help="parallel processes (default: all cores)")
     ap.add_argument("--ray-address", help="run on Ray at this address ('local': start one)")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress(ap)

@@ -1,7 +1,7 @@
 """Evaluation runner: groups x vibration conditions -> mean tilts and balance efficiencies.
 
-``python -m doggo_sim.experiments.evaluate --conditions 100:90,50:45 --groups PF,CG,EG --duration-s 30``
-(``ros2 run doggo_sim evaluate`` on a ROS machine).  Groups:
+``ros2 run doggo_sim evaluate --conditions 100:90,50:45 --groups PF,CG,EG --duration-s 30``
+(``scripts/ros2run doggo_sim evaluate`` without a ROS install).  Groups:
 
 * ``PF``: the bench platform itself (its mean theta_z);
 * ``CG``: the robot with its joints held at the initial pose (no controller);

@@ -374,13 +374,17 @@ def load_or_train(path: str | os.PathLike | None = None, cfg: Ref19Config | None
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m doggo_sim.experiments.posture_q [--out PATH] [--episodes N]``: train and summarise."""
+    """``ros2 run doggo_sim train_posture_q [--out PATH] [--episodes N]``: train and summarise."""
     import argparse
 
-    ap = argparse.ArgumentParser(prog="ref19", description="train the REF19 table policy + MLP")
+    from doggo_sim import cli
+
+    ap = argparse.ArgumentParser(
+        prog="train_posture_q", description="train the REF19 table policy + MLP"
+    )
     ap.add_argument("--out", type=Path, help="model file (default: the cache)")
     ap.add_argument("--episodes", type=int, default=Ref19Config.episodes)
-    ap.add_argument("--seed", type=int, default=0)
+    cli.add_seed(ap)
     args = ap.parse_args(argv)
     cfg = Ref19Config(episodes=args.episodes, seed=args.seed)
     model = train(cfg)

@@ -1,7 +1,7 @@
 """Train the SAC balance policy (Stable-Baselines3) and export it as a TorchScript policy file.
 
-``python -m doggo_sim.learning.train [--config CONFIG.yaml] [--total-steps N] [--run-dir DIR] ...``
-(``ros2 run doggo_sim train`` on a ROS machine).  A run directory holds the resolved config
+``ros2 run doggo_sim train [--config CONFIG.yaml] [--total-steps N] [--run-dir DIR] ...``
+(``scripts/ros2run doggo_sim train`` without a ROS install).  A run directory holds the resolved config
 (``config.yaml``), TensorBoard logs (``tb/``: SAC's losses, the evaluations, each reward term),
 a CSV of periodic deterministic evaluations (``eval.csv``: steps, wall time, eta_PF at the
 training condition and, with ``eval.selection_conditions``, the worst eta_PF over those
@@ -88,12 +88,8 @@ def _parser() -> argparse.ArgumentParser:
         default=DEFAULT_CONFIG_PATH if DEFAULT_CONFIG_PATH.exists() else None,
         help="training config (default: the committed config/train.yaml)",
     )
-    ap.add_argument(
-        "--run-dir",
-        type=Path,
-        default=Path("runs") / time.strftime("sac-%Y%m%d-%H%M%S"),
-        help="the directory the run writes",
-    )
+    run_dir = Path("runs") / time.strftime("sac-%Y%m%d-%H%M%S")
+    cli.add_output_dir(ap, "--run-dir", run_dir, "the directory the run writes")
     ap.add_argument("--total-steps", type=cli.non_negative_int, help="training steps in all")
     cli.add_seed(ap, default=None)
     ap.add_argument(
@@ -101,7 +97,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--randomize", action="store_true", help="enable domain randomisation")
     ap.add_argument("--resume", action="store_true", help="continue from run-dir/checkpoints")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    cli.add_progress(ap)
     return ap
 
 

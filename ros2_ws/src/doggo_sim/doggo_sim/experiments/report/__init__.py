@@ -1,10 +1,10 @@
 """The paper's simulation experiments, reproduced for PF, CG, EG, REF19 and LEVEL, in one folder.
 
-    python -m doggo_sim.experiments.report --out-dir reports/latest [--duration-s 30]
+    ros2 run doggo_sim report --out-dir reports/latest [--duration-s 30]
         [--policy PATH] [--quick] [--seed N] [--latency-steps K] [--workers N]
         [--ray-address ADDR] [--no-progress] [--ref19-model PATH] [--rig-table4 FILE]
 
-(``ros2 run doggo_sim report`` on a ROS machine.)  One batch of evaluation runs
+(``scripts/ros2run doggo_sim report`` without a ROS install.)  One batch of evaluation runs
 (:func:`doggo_sim.experiments.evaluate.run_specs`: every local core by default, or Ray), then:
 
 * Tables 1-3 (``table1_mean_tilts``, ``table2_eta_EG``, ``table3_eta_REF19`` and the same for

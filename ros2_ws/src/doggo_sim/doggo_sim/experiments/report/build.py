@@ -175,9 +175,7 @@ def parser() -> argparse.ArgumentParser:
     from doggo_sim.experiments import report
 
     ap = argparse.ArgumentParser(prog="report", description=report.__doc__.split("\n\n")[0])
-    ap.add_argument(
-        "--out-dir", type=Path, default=Path("reports/latest"), help="the report folder"
-    )
+    cli.add_output_dir(ap, "--out-dir", Path("reports/latest"), "the report folder")
     cli.add_duration(ap, None, "seconds of simulated time per run (default 30, --quick 5)")
     cli.add_policy(ap)
     ap.add_argument("--quick", action="store_true", help="small subset for smoke tests")
