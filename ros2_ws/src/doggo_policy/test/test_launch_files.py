@@ -4,14 +4,17 @@ No launch_ros here (not on PyPI): the files are parsed with ElementTree.  For ev
 its ``exec`` must be a console_scripts entry of package ``pkg``'s setup.py, the entry's module
 must exist, and each ``<param>`` must be declared in that module (``declare_parameter("x", ...)``
 directly or through an alias such as ``declare = self.declare_parameter``, or
-``declare_parameters``; where a module declares names from variables, a string constant equal to
-the name in that module counts).  ``use_sim_time`` is declared by rclpy itself.  Nodes of
+``declare_parameters``, or every field of a config dataclass declared through
+``ros_util.parameter_defaults(Config())``; where a module declares names from variables, a string
+constant equal to the name in that module counts).  ``use_sim_time`` is declared by rclpy itself.  Nodes of
 modules not written yet fail here on purpose.
 """
 
 from __future__ import annotations
 
 import ast
+import dataclasses
+import importlib
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -93,6 +96,29 @@ def declared_parameters(source: str) -> set[str]:
     return names
 
 
+def config_classes(source: str) -> set[str]:
+    """Names of the config dataclasses a module declares through ``parameter_defaults(Cls())``."""
+    out = set()
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.Call) or not node.args:
+            continue
+        func = node.func
+        fname = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", None)
+        first = node.args[0]
+        if fname == "parameter_defaults" and isinstance(first, ast.Call):
+            out.add(getattr(first.func, "id", ""))
+    return out
+
+
+def dataclass_parameters(module: str, source: str) -> set[str]:
+    """The fields of the config dataclasses of :func:`config_classes`, read from the module."""
+    classes = config_classes(source)
+    if not classes:
+        return set()
+    mod = importlib.import_module(module)
+    return {f.name for c in classes for f in dataclasses.fields(getattr(mod, c))}
+
+
 def launch_nodes(name: str) -> list[tuple[str, str, list[str]]]:
     root = ET.parse(LAUNCH / name).getroot()
     assert root.tag == "launch"
@@ -133,7 +159,9 @@ def test_node_exec_and_params_declared(
     assert exe in scripts, f"{launch_file}: {pkg} has no console_scripts entry {exe!r}"
     module = SRC / pkg / (scripts[exe].replace(".", "/") + ".py")
     assert module.is_file(), f"{launch_file}: {pkg} {exe}: module {module} is not written yet"
-    declared = declared_parameters(module.read_text()) | RCLPY_PARAMETERS
+    source = module.read_text()
+    from_config = dataclass_parameters(scripts[exe], source)
+    declared = declared_parameters(source) | from_config | RCLPY_PARAMETERS
     missing = [p for p in params if p not in declared]
     assert not missing, f"{launch_file}: {pkg} {exe} does not declare {missing} ({module})"
 
@@ -150,3 +178,12 @@ def test_declared_parameters_parser() -> None:
         "        print('e')\n"
     )
     assert declared_parameters(src) == {"a", "b", "c", "d"}
+
+
+def test_config_dataclass_parameters_are_read() -> None:
+    """A node declaring from its config dataclass has those fields, and only those, counted."""
+    src = "p = ros_util.parameter_defaults(SimNodeConfig(), wait_for_nodes=None)\n"
+    assert config_classes(src) == {"SimNodeConfig"}
+    fields = dataclass_parameters("doggo_sim.node.sim_node", src)
+    assert {"delta_deg_s", "epsilon_deg", "seed", "wait_for_nodes"} <= fields
+    assert "policy" not in fields
