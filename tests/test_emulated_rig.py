@@ -16,7 +16,7 @@
    them.  Policy: ``$DOGGO_TEST_POLICY`` if set, else the bundled policy file; the test is
    skipped when neither exists.
 
-Build first: ``cd /work/main && scripts/setup.sh``.
+Build first: ``scripts/setup.sh`` from the repository root.
 """
 
 from __future__ import annotations
