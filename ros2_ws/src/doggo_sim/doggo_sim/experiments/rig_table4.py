@@ -33,7 +33,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 from doggo_policy import contract
-from doggo_policy.metrics import tilt_from_quaternion
+from doggo_policy.metrics import eta_percent, tilt_from_quaternion
 from doggo_policy.ros_util import CONTROL_QOS
 from doggo_sim import cli
 from doggo_sim.experiments.conditions import NAMED_CONDITIONS, parse_conditions
@@ -149,8 +149,8 @@ def table(runs: dict[str, dict[str, dict]]) -> list[dict]:
         for group, s in (("PF", pf), ("CG", cg), ("EG", eg)):
             row = {"condition": name, "group": group, "min_tilt_deg": s["min"]}
             row |= {"mean_tilt_deg": s["mean"], "max_tilt_deg": s["max"], "samples": s["n"]}
-            row["eta_PF"] = 100 * (1 - eg["mean"] / eg_pf) if group == "EG" else None
-            row["eta_CG"] = 100 * (1 - eg["mean"] / cg["mean"]) if group == "EG" else None
+            row["eta_PF"] = eta_percent(eg_pf, eg["mean"]) if group == "EG" else None
+            row["eta_CG"] = eta_percent(cg["mean"], eg["mean"]) if group == "EG" else None
             rows.append(row)
     return rows
 

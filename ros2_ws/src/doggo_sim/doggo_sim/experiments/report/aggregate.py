@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from doggo_policy.metrics import eta_percent
 from doggo_sim.experiments.evaluate import GROUPS, RunResult, RunSpec
 from doggo_sim.experiments.report.plan import (
     CONTROLLED,
@@ -101,7 +102,7 @@ def _small_tilt_bin(bench: np.ndarray, robot: np.ndarray, lo: float, hi: float) 
     if not n:
         return [lo, None if math.isinf(hi) else hi, n, None, None, None, None]
     mb, mr = float(bench[m].mean()), float(robot[m].mean())
-    eta = 100.0 * (mb - mr) / mb if mb > 0 else None
+    eta = eta_percent(mb, mr)
     pos = m & (bench > 1e-9)
     med = float(np.median(100.0 * (bench[pos] - robot[pos]) / bench[pos])) if pos.any() else None
     return [lo, None if math.isinf(hi) else hi, n, mb, mr, eta, med]
