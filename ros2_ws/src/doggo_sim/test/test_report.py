@@ -97,9 +97,12 @@ def test_report_contains_every_table_and_figure(files, tmp_path):
     assert set(doc["group_means"]) == set(GROUPS)
     assert len(json.loads((out / "runs.json").read_text())["results"]) == doc["settings"]["runs"]
     # Under each table that compares controllers: the best one by that table's numbers.
-    for name in ("table1_mean_tilts", "table2L_eta_LEVEL", "table4_real", "table5_random"):
+    tables = ("table1_mean_tilts", "table2L_eta_LEVEL", "table4_real", "table5_random", "boundary")
+    for name in tables:
         assert "\nbest" in (out / f"{name}.md").read_text(), name
-    assert summary.count("\nbest") == 6
+    assert summary.count("\nbest") == 7
+    ramps = json.loads((out / "boundary.json").read_text())
+    assert "bench_tilt_at_robot_2deg" in ramps["columns"]
     assert report.main([*argv, "--latency-steps", "8"]) == 2
 
 
@@ -115,6 +118,33 @@ def test_best_line_names_the_best_mean_and_counts_its_wins():
         "best in the sim (lowest θz of CG, EG): EG (mean θz 1.75°) at 2 of 2 runs"
     )
     assert best_line({"EG": [None]}, "θz", False, "runs").endswith(": - (no numbers)")
+
+
+def test_ramp_best_line_ranks_by_fall_then_by_the_tilt_limit():
+    from doggo_sim.experiments.report.verdicts import (
+        bench_tilt_when_robot_exceeds,
+        ramp_best_line,
+    )
+
+    series = {"robot": [0.5, 1.9, 2.1, 3.0], "bench": [5.0, 10.0, 15.0, 20.0]}
+    assert bench_tilt_when_robot_exceeds(series, 2.0) == 15.0
+    assert bench_tilt_when_robot_exceeds(series, 5.0) is None
+    assert bench_tilt_when_robot_exceeds(None, 2.0) is None
+
+    def row(rate, group, fell, at, tilt_at):
+        return {"ramp_rate_deg_s": rate, "group": group, "fell": fell,
+                "bench_tilt_at_fall_deg": at, "bench_tilt_at_robot_2deg": tilt_at}  # fmt: skip
+
+    boundary = [
+        row(1.0, "EG", False, None, 22.0),  # no fall: beats LEVEL's fall at 30 deg
+        row(1.0, "LEVEL", True, 30.0, 25.0),
+        row(5.0, "EG", False, None, 12.0),
+        row(5.0, "LEVEL", False, None, None),  # never past 2 deg: beats EG at 12 deg
+    ]
+    line = ramp_best_line(boundary)
+    assert line.endswith(": EG at 1 of 2 ramps") or line.endswith(": LEVEL at 1 of 2 ramps")
+    boundary[3] = row(5.0, "LEVEL", False, None, 10.0)
+    assert ramp_best_line(boundary).endswith(": EG at 2 of 2 ramps")
 
 
 def test_report_runs_as_a_module_with_the_shared_flags():

@@ -22,7 +22,12 @@ from doggo_sim.experiments.paper_data import (
 from doggo_sim.experiments.report.aggregate import SMALL_TILT_COLUMNS, Tab
 from doggo_sim.experiments.report.plan import CONTROLLED, ROBUST_VARIANTS, TABLE4_GROUPS
 from doggo_sim.experiments.report.table_io import clean, fmt, md_header, write_table
-from doggo_sim.experiments.report.verdicts import best_line
+from doggo_sim.experiments.report.verdicts import (
+    ROBOT_TILT_LIMIT_DEG,
+    bench_tilt_when_robot_exceeds,
+    best_line,
+    ramp_best_line,
+)
 from doggo_sim.physics.world import SimConfig
 
 TILT_RIVALS = ("CG", *CONTROLLED)  #: the robots compared by tilt (PF is the bench itself)
@@ -141,7 +146,7 @@ def robustness_table(out: Path, robust: dict[str, dict[str, dict[str, Any]]], rc
 def boundary_table(out: Path, specs: list[RunSpec], runs: list[RunResult]) -> tuple[str, list]:
     """Figures 11-12: the ramp runs, whether and at which bench tilt each robot fell."""
     header = ["ramp_rate_deg_s", "group", "seconds", "fell", "fell_at_s", "bench_tilt_at_fall_deg"]
-    header += ["max_bench_tilt_deg", "paper_EG_fall_tilt_deg"]
+    header += ["max_bench_tilt_deg", "bench_tilt_at_robot_2deg", "paper_EG_fall_tilt_deg"]
     rows = [
         [
             clean(v)
@@ -153,6 +158,7 @@ def boundary_table(out: Path, specs: list[RunSpec], runs: list[RunResult]) -> tu
                 r.fell_at_s,
                 r.bench_tilt_at_fall_deg,
                 max(r.series["bench"]) if r.series and r.series["bench"] else None,
+                bench_tilt_when_robot_exceeds(r.series, ROBOT_TILT_LIMIT_DEG),
                 PAPER_FALL_TILT.get(s.ramp_rate_deg_s) if r.group == "EG" else None,
             )
         ]
@@ -170,6 +176,7 @@ def boundary_table(out: Path, specs: list[RunSpec], runs: list[RunResult]) -> tu
             "at (s)",
             "bench tilt at fall (°)",
             "max bench tilt (°)",
+            f"bench tilt at robot {ROBOT_TILT_LIMIT_DEG:g}° (°)",
             "paper EG (°)",
         ]
     )
@@ -177,9 +184,10 @@ def boundary_table(out: Path, specs: list[RunSpec], runs: list[RunResult]) -> tu
         md.append(
             f"| {b['ramp_rate_deg_s']:g} | {b['group']} | {'yes' if b['fell'] else 'no'} | "
             f"{fmt(b['fell_at_s'])} | {fmt(b['bench_tilt_at_fall_deg'], 1)} | "
-            f"{fmt(b['max_bench_tilt_deg'], 1)} | {fmt(b['paper_EG_fall_tilt_deg'], 0)} |"
+            f"{fmt(b['max_bench_tilt_deg'], 1)} | {fmt(b['bench_tilt_at_robot_2deg'], 1)} | "
+            f"{fmt(b['paper_EG_fall_tilt_deg'], 0)} |"
         )
-    text = "\n".join(md)
+    text = _with_best(md, ramp_best_line(boundary))
     write_table(out, "boundary", header, rows, text)
     return text, boundary
 

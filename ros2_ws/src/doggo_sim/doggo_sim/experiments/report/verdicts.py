@@ -13,6 +13,46 @@ from doggo_sim.experiments.report.plan import RAMP_RATES
 from doggo_sim.experiments.report.table_io import fmt, mean_of
 
 RIVALS = ("LEVEL", "REF19")  #: the controllers each verdict sets against EG
+#: Robot tilt [deg] that counts as "no longer level" on the ramps.
+ROBOT_TILT_LIMIT_DEG = 2.0
+
+
+def bench_tilt_when_robot_exceeds(
+    series: dict[str, list[float]] | None, limit_deg: float
+) -> float | None:
+    """The bench tilt [deg] at the first sample where the robot's tilt exceeds ``limit_deg``
+    (None: never, or no series)."""
+    if not series:
+        return None
+    pairs = zip(series["robot"], series["bench"], strict=True)
+    return next((bench for robot, bench in pairs if robot > limit_deg), None)
+
+
+def _ramp_key(b: dict[str, Any]) -> tuple[float, float]:
+    """Larger is better: the bench tilt reached before falling (inf: no fall), then the bench
+    tilt at which the robot passed the tilt limit (inf: never)."""
+    inf = math.inf
+    fell_at = b["bench_tilt_at_fall_deg"] if b["fell"] else inf
+    tilt_at = b["bench_tilt_at_robot_2deg"]
+    return (inf if fell_at is None else fell_at, inf if tilt_at is None else tilt_at)
+
+
+def ramp_best_line(boundary: list[dict[str, Any]]) -> str:
+    """``best (...): G at k of n ramps``: per ramp the controller that falls last (or not at
+    all) and, among those, stays within ROBOT_TILT_LIMIT_DEG the longest."""
+    rates = sorted({b["ramp_rate_deg_s"] for b in boundary})
+    scope = f"latest fall, then latest robot tilt > {ROBOT_TILT_LIMIT_DEG:g}°"
+    winners: dict[str, int] = {}
+    for rate in rates:
+        rows = [b for b in boundary if b["ramp_rate_deg_s"] == rate]
+        top = max(_ramp_key(b) for b in rows)
+        for b in rows:
+            if _ramp_key(b) == top:
+                winners[b["group"]] = winners.get(b["group"], 0) + 1
+    if not winners:
+        return f"best ({scope}): - (no ramps)"
+    best = max(winners, key=lambda g: winners[g])
+    return f"best ({scope}): {best} at {winners[best]} of {len(rates)} ramps"
 
 
 def best_line(
