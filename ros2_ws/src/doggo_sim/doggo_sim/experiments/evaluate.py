@@ -109,6 +109,8 @@ class RunResult:
     max_tilt_deg: float | None = None
     condition: str | None = None  #: the named condition, where the run had one
     amplitude_m: float | None = None  #: the named condition's stroke amplitude
+    #: How far the robot's stance walked on the platform over the run [m] (PF: None).
+    stance_moved_m: float | None = None
 
 
 def parse_groups(text: str) -> list[str]:
@@ -232,6 +234,7 @@ def run_one(spec: RunSpec) -> RunResult:
         max_tilt_deg=math.degrees(hi),
         condition=spec.condition,
         amplitude_m=spec.amplitude_m,
+        stance_moved_m=None if is_pf else ep.stance_moved_m,
     )
 
 
