@@ -291,6 +291,39 @@ def test_env_curriculum_level_reported():
         env.close()
 
 
+def test_ramp_episodes_tilt_the_bench_steadily_and_leave_the_curriculum_alone():
+    ramps = DisturbanceConfig(ramp_episode_fraction=1.0, ramp_episode_rate_deg_s=(4.0, 5.0))
+    env = DoggoBalanceEnv(
+        # promote_eta -1e9: any fall-free sine episode would raise the level.
+        ramps,
+        curriculum=CurriculumConfig(start_level=0.6, promote_eta=-1e9),
+        episode=EpisodeConfig(seconds=3.0),
+    )
+    try:
+        for seed in (0, None):  # the curriculum updates at the second reset
+            _, info = env.reset(seed=seed)
+            assert 4.0 <= info["ramp_rate_deg_s"] <= 5.0
+            tilts = []
+            for _ in range(300):
+                *_, term, trunc, info = env.step(np.zeros(contract.ACTION_SIZE))
+                tilts.append(math.degrees(info["tilt_bench_rad"]))
+                if term or trunc:
+                    break
+            assert tilts[-1] == pytest.approx(info["ramp_rate_deg_s"] * 3.0, abs=1.5)
+            assert info["curriculum_level"] == pytest.approx(0.6)
+        sines = DoggoBalanceEnv(ramps.__class__(ramp_episode_fraction=0.0))
+        try:
+            assert "ramp_rate_deg_s" not in sines.reset(seed=0)[1]
+        finally:
+            sines.close()
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="ramp_episode_fraction"):
+        DisturbanceConfig(ramp_episode_fraction=1.5)
+    with pytest.raises(ValueError, match="ramp_episode_rate_deg_s"):
+        DisturbanceConfig(ramp_episode_rate_deg_s=(3.0, 1.0))
+
+
 def test_domain_randomisation_changes_world():
     env = DoggoBalanceEnv(
         randomization=RandomizationConfig(enabled=True), episode=EpisodeConfig(seconds=0.2)

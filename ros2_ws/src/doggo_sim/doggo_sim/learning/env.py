@@ -102,6 +102,9 @@ class DoggoBalanceEnv(gym.Env):
             stroke_limit_m=self.sim_cfg.bench.stroke_limit_m,
         )
         DisturbanceProfile(self.profile_cfg)  # validates every setting now, not at reset
+        self._ramp_fraction = dist.ramp_episode_fraction
+        self._ramp_rates = dist.ramp_episode_rate_deg_s
+        self._ramp_episode = False
         self.reward = reward or RewardConfig()
         self.noise = noise or NoiseConfig()
         self.randomization = randomization or RandomizationConfig()
@@ -242,7 +245,7 @@ class DoggoBalanceEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: new disturbance (curriculum / randomisation), settle, observe."""
-        if self.curriculum is not None and self._step > 0:
+        if self.curriculum is not None and self._step > 0 and not self._ramp_episode:
             self.curriculum.update(self._fell, self._tilts.eta_percent)
         super().reset(seed=seed)
         if seed is not None or not self._seeded:
@@ -260,12 +263,15 @@ class DoggoBalanceEnv(gym.Env):
                 delta_deg_s=d.delta_deg_s,
                 epsilon_deg=d.epsilon_deg,
             )
+        cfg = self._maybe_ramp(cfg)
         cfg = replace(cfg, seed=int(self._rng.integers(2**31)))
         self._episode_disturbance = {
             "delta_deg_s": cfg.delta_deg_s,
             "epsilon_deg": cfg.epsilon_deg,
             "amplitude_m": cfg.amplitude_m,
         }
+        if self._ramp_episode:
+            self._episode_disturbance["ramp_rate_deg_s"] = cfg.ramp_rate_deg_s
         self._draw_episode_parameters()
         # Settle on the platform held at the profile's t = 0 pose, then start its clock.
         self.world.reset(DisturbanceProfile(cfg), frozen=True)
@@ -282,6 +288,17 @@ class DoggoBalanceEnv(gym.Env):
         self._euler = to_rpy(self._pose[1])
         obs = self._observe(self._pose[1])
         return obs, self._info(tilt_from_quaternion(self._pose[1]), self.world.tilt_bench())
+
+    def _maybe_ramp(self, cfg: ProfileConfig) -> ProfileConfig:
+        """This episode's bench as a ramp, drawn with ``ramp_episode_fraction`` (no draw, and
+        the same episodes as before, where the fraction is 0)."""
+        self._ramp_episode = False
+        if self._ramp_fraction <= 0.0 or self._rng.random() >= self._ramp_fraction:
+            return cfg
+        self._ramp_episode = True
+        lo, hi = self._ramp_rates
+        return replace(cfg, mode="ramp", ramp_rate_deg_s=float(self._rng.uniform(lo, hi)),
+                       ramp_axis_deg=float(self._rng.uniform(0.0, 180.0)))  # fmt: skip
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply one action for one control period."""

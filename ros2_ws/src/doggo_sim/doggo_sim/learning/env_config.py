@@ -48,10 +48,23 @@ class DisturbanceConfig:
     ramp_rate_deg_s: float = 1.0
     ramp_limit_deg: float = 45.0
     random_tilt_deg: float = 5.0
+    #: Training only: the share of episodes that are a ramp instead (rate drawn uniformly from
+    #: ``ramp_episode_rate_deg_s``, about a uniformly drawn horizontal axis, up to
+    #: ``ramp_limit_deg``), so that the policy meets the large static tilts of Figs. 11-12.
+    #: Ramp episodes do not move the curriculum.
+    ramp_episode_fraction: float = 0.0
+    ramp_episode_rate_deg_s: tuple[float, float] = (2.0, 5.0)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"unknown disturbance {self.mode!r}; expected one of {MODES}")
+        if not 0.0 <= self.ramp_episode_fraction <= 1.0:
+            raise ValueError(
+                f"ramp_episode_fraction must be in [0, 1], got {self.ramp_episode_fraction}"
+            )
+        lo, hi = self.ramp_episode_rate_deg_s
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+            raise ValueError(f"ramp_episode_rate_deg_s must be 0 < low <= high, got {(lo, hi)}")
 
 
 @dataclass(frozen=True)

@@ -108,7 +108,7 @@ def make_env(cfg: TrainConfig, seed_offset: int = 0) -> DoggoBalanceEnv:
     """The training env of a config (shaped reward, curriculum, randomisation), seeded."""
     e = cfg.env
     env = DoggoBalanceEnv(
-        e.disturbance_config(),
+        e.training_disturbance_config(),
         reward=e.reward_config(),
         noise=e.noise_config(),
         randomization=cfg.randomization,

@@ -10,7 +10,7 @@ in the file), ``curriculum``, ``randomization``, ``sac``, ``eval``, ``demonstrat
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,9 @@ class EnvSettings:
     swing_weight: float = 20.0
     max_drift_m: float | None = 0.3
     curriculum: bool = True
+    #: Share of training episodes that are a ramp (``DisturbanceConfig.ramp_episode_fraction``).
+    ramp_episode_fraction: float = 0.0
+    ramp_episode_rate_deg_s: tuple[float, float] = (2.0, 5.0)
 
     def disturbance_config(
         self, condition: tuple[float, float] | None = None
@@ -50,6 +53,14 @@ class EnvSettings:
         delta, epsilon = condition or (self.delta_deg_s, self.epsilon_deg)
         return env_config.DisturbanceConfig(
             mode=self.disturbance, delta_deg_s=float(delta), epsilon_deg=float(epsilon)
+        )
+
+    def training_disturbance_config(self) -> env_config.DisturbanceConfig:
+        """The bench of the training episodes: the training condition, plus ramp episodes."""
+        return replace(
+            self.disturbance_config(),
+            ramp_episode_fraction=self.ramp_episode_fraction,
+            ramp_episode_rate_deg_s=tuple(self.ramp_episode_rate_deg_s),
         )
 
     def reward_config(self) -> env_config.RewardConfig:
