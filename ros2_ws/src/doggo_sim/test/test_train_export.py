@@ -169,6 +169,33 @@ def test_train_export_resume(tmp_path):
     assert len((run / "eval.csv").read_text().strip().splitlines()) > len(rows) + 1
 
 
+def test_init_from_starts_a_new_stage_from_another_runs_checkpoint(tmp_path, capsys):
+    """A stage: the first run's model, buffer and step count, trained on under a new config."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    cfg_path = _tiny_overrides(tmp_path)
+    assert main(["--config", str(cfg_path), "--run-dir", str(first), "--no-progress"]) == 0
+    stage = yaml.safe_load(cfg_path.read_text())
+    stage["total_steps"] = 500
+    stage["env"]["ramp_episode_fraction"] = 1.0
+    stage_path = tmp_path / "stage.yaml"
+    stage_path.write_text(yaml.safe_dump(stage))
+    argv = ["--config", str(stage_path), "--run-dir", str(second), "--no-progress"]
+    assert main([*argv, "--init-from", str(first)]) == 0
+    import json
+
+    assert json.loads((second / "summary.json").read_text())["steps"] == 500
+    steps = [int(r.split(",")[0]) for r in (second / "eval.csv").read_text().splitlines()[1:]]
+    assert steps[0] == 300, steps  # it went on from the first run's 300 steps (a fresh run: 0)
+    assert (
+        yaml.safe_load((second / "config.yaml").read_text())["env"]["ramp_episode_fraction"] == 1.0
+    )
+    # A second stage into a run that has its own checkpoint, or from one without: exit 2.
+    assert main([*argv, "--init-from", str(first)]) == 2
+    assert "already has a checkpoint" in capsys.readouterr().err
+    assert main([*argv[:-3], "--run-dir", str(tmp_path / "x"), "--init-from", str(tmp_path)]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+
+
 def test_foreign_file_refused(tmp_path):
     m = torch.jit.script(torch.nn.Linear(28, 8))
     path = tmp_path / "foreign.pt"

@@ -7,6 +7,8 @@ a CSV of periodic deterministic evaluations (``eval.csv``: steps, wall time, eta
 training condition and, with ``eval.selection_conditions``, the worst eta_PF over those
 conditions too), checkpoints (``checkpoints/``: model + replay buffer, so ``--resume``
 continues an interrupted run) and the exported ``policy.pt`` / ``best_policy.pt``.
+``--init-from RUN`` starts a new stage of training: RUN's last checkpoint (model, replay
+buffer, step count) trained on under ``--config`` (another reward, curriculum or selection).
 
 The pieces: :mod:`~doggo_sim.learning.train_config` (the typed config),
 :mod:`~doggo_sim.learning.sac_model` (env wrappers, SAC), :mod:`~doggo_sim.learning.warm_start`
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -80,6 +83,21 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False, progress: bool 
     return out
 
 
+def init_from(source: Path, run_dir: Path) -> None:
+    """Copy ``source``'s checkpoint into the new ``run_dir`` (ValueError if there is none, or
+    if ``run_dir`` already has one: use ``--resume`` there)."""
+    src, dst = source / "checkpoints", run_dir / "checkpoints"
+    names = ("latest_model.zip", "latest_buffer.pkl", "latest.json")
+    missing = [n for n in names if not (src / n).is_file()]
+    if missing:
+        raise ValueError(f"--init-from {source}: no checkpoint ({', '.join(missing)} missing)")
+    if (dst / "latest_model.zip").exists():
+        raise ValueError(f"{run_dir} already has a checkpoint: continue it with --resume")
+    dst.mkdir(parents=True, exist_ok=True)
+    for n in names:
+        shutil.copy2(src / n, dst / n)
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="train", description=__doc__.split("\n\n")[0])
     ap.add_argument(
@@ -96,7 +114,13 @@ def _parser() -> argparse.ArgumentParser:
         "--eval-every", type=cli.non_negative_int, help="steps between deterministic evaluations"
     )
     ap.add_argument("--randomize", action="store_true", help="enable domain randomisation")
-    ap.add_argument("--resume", action="store_true", help="continue from run-dir/checkpoints")
+    start = ap.add_mutually_exclusive_group()
+    start.add_argument("--resume", action="store_true", help="continue from run-dir/checkpoints")
+    start.add_argument(
+        "--init-from",
+        type=Path,
+        help="a run directory whose last checkpoint this run continues under --config",
+    )
     cli.add_progress(ap)
     return ap
 
@@ -125,7 +149,14 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, OSError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
         return 2
-    out = train(cfg, args.run_dir, resume=args.resume, progress=not args.no_progress)
+    if args.init_from is not None:
+        try:
+            init_from(args.init_from, args.run_dir)
+        except (OSError, ValueError) as exc:
+            print(f"train: error: {exc}", file=sys.stderr)
+            return 2
+    resume = args.resume or args.init_from is not None
+    out = train(cfg, args.run_dir, resume=resume, progress=not args.no_progress)
     print(f"policy written to {out}")
     print((args.run_dir / "summary.json").read_text())
     return 0
