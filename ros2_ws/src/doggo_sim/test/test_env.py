@@ -124,6 +124,22 @@ def test_slip_weight_charges_the_feet_slip_speed():
         RewardConfig(slip_weight=-1.0)
 
 
+def test_ramp_episodes_do_not_charge_the_feet_slip():
+    ramps = DisturbanceConfig(ramp_episode_fraction=1.0, ramp_episode_rate_deg_s=(5.0, 5.0))
+    env = DoggoBalanceEnv(ramps, noise=QUIET, reward=RewardConfig(slip_weight=3.0))
+    try:
+        env.reset(seed=1)
+        rng = np.random.default_rng(0)
+        slid = 0.0
+        for _ in range(100):
+            *_, info = env.step(0.5 * rng.standard_normal(8))
+            slid += env.world.foot_slip_speed()
+            assert info["reward_slip"] == 0.0
+        assert slid > 0.3  # the feet did slide: there was something to charge
+    finally:
+        env.close()
+
+
 def test_swing_weight_charges_the_legs_swing_from_the_stand_pose():
     from doggo_policy.kinematics import motors_to_leg
 

@@ -51,7 +51,7 @@ class DisturbanceConfig:
     #: Training only: the share of episodes that are a ramp instead (rate drawn uniformly from
     #: ``ramp_episode_rate_deg_s``, about a uniformly drawn horizontal axis, up to
     #: ``ramp_limit_deg``), so that the policy meets the large static tilts of Figs. 11-12.
-    #: Ramp episodes do not move the curriculum.
+    #: Ramp episodes do not move the curriculum, and their feet's slip is not charged.
     ramp_episode_fraction: float = 0.0
     ramp_episode_rate_deg_s: tuple[float, float] = (2.0, 5.0)
 
