@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from doggo_policy.contract import CONTROL_PERIOD_S
 from doggo_sim import cli
 from doggo_sim.experiments.evaluate import PAPER_CONDITIONS, RunResult, RunSpec, run_specs
 from doggo_sim.experiments.report.plan import RAMP_LIMIT_DEG, RAMP_RATES
@@ -89,7 +90,8 @@ def _ramps(rows: dict, failures: list[str]) -> str:
             f"{r:g} deg/s: falls at bench EG {eg_fall:.1f}, LEVEL {lv_fall:.1f} deg; past "
             f"{ROBOT_TILT_LIMIT_DEG:g} deg at bench EG {_deg(at['EG'])}, LEVEL {_deg(at['LEVEL'])}"
         )
-        if eg_fall < lv_fall:
+        # Within one control period of the ramp (its tilt resolution) counts as the same.
+        if eg_fall < lv_fall - r * CONTROL_PERIOD_S:
             failures.append(
                 f"ramp {r:g}: EG falls at {eg_fall:.1f} deg, before LEVEL ({lv_fall:.1f})"
             )
