@@ -58,3 +58,55 @@ def test_scratch_config_trains_from_nothing(tmp_path: Path, name: str) -> None:
     rows = list(csv.DictReader((run / "eval.csv").open()))
     assert [int(r["steps"]) for r in rows][:3] == [0, 200, 400]
     assert all(0.0 <= float(r["curriculum_level"]) <= 1.0 for r in rows)
+
+
+def _differences(a: dict, b: dict, prefix: str = "") -> dict[str, tuple]:
+    out: dict[str, tuple] = {}
+    for k in sorted(set(a) | set(b)):
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out |= _differences(va, vb, f"{prefix}{k}.")
+        elif va != vb:
+            out[prefix + k] = (va, vb)
+    return out
+
+
+STAGE2 = {
+    "env.slip_weight",
+    "curriculum.start_level",
+    "eval.selection_conditions",
+    "eval.selection_latency_steps",
+    "eval.keep_policies",
+    "total_steps",
+}
+
+
+@pytest.mark.parametrize(
+    ("name", "changed"),
+    [
+        ("scratch_rig_stage2_feet.yaml", STAGE2),
+        ("scratch_rig_stage3_ramps.yaml", STAGE2 | {"env.ramp_episode_fraction"}),
+        ("scratch_rig_stage4_still.yaml", STAGE2 | {"env.ramp_episode_fraction"}),
+    ],
+)
+def test_later_stages_change_only_what_they_say_and_stay_without_a_teacher(name, changed):
+    """The bundled file's stages 2-4 go on from scratch_rig.yaml's run (--init-from):
+    still no demonstrations and no cloning, and only their documented settings differ."""
+    base = load_config(CONFIG_DIR / "scratch_rig.yaml")
+    stage = load_config(CONFIG_DIR / name)
+    assert stage.demonstrations.controller is None and stage.demonstrations.bc_weight == 0.0
+    assert stage.sac.actor_lr_scale == 1.0 and stage.randomization == base.randomization
+    assert set(_differences(base.as_dict(), stage.as_dict())) == changed
+
+
+def test_the_stages_chain_in_steps_and_raise_what_they_say():
+    """Each stage ends after the one before (--init-from goes on from its step count)."""
+    names = [
+        "scratch_rig_stage2_feet.yaml",
+        "scratch_rig_stage3_ramps.yaml",
+        "scratch_rig_stage4_still.yaml",
+    ]
+    stages = [load_config(CONFIG_DIR / n) for n in names]
+    assert [s.total_steps for s in stages] == [125_000, 240_000, 300_000]
+    assert [s.env.slip_weight for s in stages] == [0.5, 0.5, 2.0]
+    assert [s.env.ramp_episode_fraction for s in stages] == [0.0, 0.4, 0.7]
