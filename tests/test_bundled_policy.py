@@ -1,18 +1,30 @@
-"""The bundled policy file meets the project's bar: better than the paper in all 18 conditions.
+"""The bundled policy file meets the project's bar: better than the paper in all 18 conditions,
+the figures on record, and better than LEVEL under the rig's delay.
 
 Issue 4's acceptance: at delta = 100 deg/s, epsilon = 90 deg eta_PF >= 75 % and eta_CG >= 80 %
 (paper 70.54 / 78.53 %), and no fall in any condition of Table 1. The mission asks for better
 balance than the paper in every condition, so eta_PF and eta_CG are checked against the
 paper's Table 2 at each of the 18 (30 s runs, seed 0, the paper's 5 % noise, as in docs/training.md).
+The same runs must give the figures recorded when the file was bundled
+(``tests/data/bundled_policy_record.json``, which names the file by its SHA-256) within 1.5 pp,
+and EG must beat LEVEL (its gains tuned for that delay) at two control periods of delay, so a
+file that only reproduces a model-based controller fails.
 """
 
 from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
 
 import pytest
 
 from doggo_policy.policy_file import bundled_policy_path, load_policy
 from doggo_sim.experiments.evaluate import PAPER_CONDITIONS, evaluate
 from doggo_sim.experiments.report import PAPER_ETA
+
+RECORD = Path(__file__).resolve().parent / "data" / "bundled_policy_record.json"
+TOLERANCE_PP = 1.5
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +52,31 @@ def test_no_fall_and_better_than_the_paper_in_every_condition(results):
     assert not worse, worse
 
 
+def test_figures_are_the_ones_on_record(results):
+    record = json.loads(RECORD.read_text())
+    digest = hashlib.sha256(bundled_policy_path().read_bytes()).hexdigest()
+    assert record["policy_sha256"] == digest, "a new bundled file needs a new record"
+    off = []
+    for row in record["results"]:
+        if row["group"] != "EG":
+            continue
+        now = results[(row["delta_deg_s"], row["epsilon_deg"])]
+        for key in ("eta_pf", "eta_cg"):
+            if abs(getattr(now, key) - row[key]) > TOLERANCE_PP:
+                off.append(
+                    (row["delta_deg_s"], row["epsilon_deg"], key, getattr(now, key), row[key])
+                )
+    assert not off, off
+
+
+@pytest.mark.parametrize("condition", [(100.0, 90.0), (50.0, 120.0), (200.0, 45.0)])
+def test_beats_level_with_two_periods_of_delay(condition):
+    rows = evaluate([condition], ["EG", "LEVEL"], seconds=30.0, seed=0, progress=False,
+                    latency_steps=2)  # fmt: skip
+    eg, level = (next(r for r in rows if r.group == g) for g in ("EG", "LEVEL"))
+    assert not eg.fell and eg.eta_pf >= level.eta_pf, (eg.eta_pf, level.eta_pf)
+
+
 @pytest.mark.parametrize("delta", [100.0, 200.0])
 def test_stays_level_and_on_the_spot_for_two_minutes(delta):
     """Long runs: a policy that shuffles its feet walks off the bench after a minute or two,
@@ -61,4 +98,4 @@ def test_stays_level_and_on_the_spot_for_two_minutes(delta):
     assert ep.time_s == pytest.approx(120.0)
     assert ep.tilts.eta_percent >= 80.0, ep.tilts.eta_percent
     moved = ep.stance_moved_m
-    assert moved < 0.10, f"the robot walked {moved * 100:.1f} cm on the platform in 120 s"
+    assert moved < 0.05, f"the robot walked {moved * 100:.1f} cm on the platform in 120 s"

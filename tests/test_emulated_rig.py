@@ -238,7 +238,7 @@ def _monitored_run(ros, tag: str, policy: Path, plant: tuple[str, ...]) -> dict:
 
 
 def test_emulated_rig_eta_matches_sim(ros):
-    """The rig balances within 5 pp of sim_node's eta_PF on the same condition and control
+    """The rig balances within 3 pp of sim_node's eta_PF on the same condition and control
     path: balance in timer mode and tilt_monitor on both; sim_node in real time (what a
     wall-clock controller can do), without its noise model (the rig has sensor noise)."""
     policy = _policy_or_skip()
@@ -289,10 +289,8 @@ def test_emulated_rig_eta_matches_sim(ros):
     # below -100 %, when we had them): the rig must balance, and as well as sim_node.
     assert rig["eta_pf_percent"] > 0.0, rig
     assert rig["mean_tilt_robot_deg"] < rig["mean_tilt_bench_deg"], rig
-    # The issue's bound was 3 pp. The bundled file on the anchored sim loses 1 pp between 0 and
-    # 2 periods of delay but falls at 3 (docs/training.md), and the rig's delay is 2-3 periods,
-    # varying with the machine's load: in full-suite runs on a loaded 2-core machine the gap was
-    # 0.4-1.0 pp in four runs of six and 3.4 / 3.9 pp in two. 5 pp until a delay-robust file
-    # restores the 3 pp bar.
+    # The issue's bound: 3 pp. The bundled file holds at 0-3 periods of observation delay
+    # (docs/training.md), so the rig's 2-3 periods, varying with the machine's load, cost it
+    # little: two runs here gave gaps of -0.35 and -0.26 pp (the rig slightly better).
     gap = sim["eta_pf_percent"] - rig["eta_pf_percent"]
-    assert gap <= 5.0, f"rig {gap:.2f} pp below sim_node (bound 5 pp; the issue's 3 pp: see above)"
+    assert gap <= 3.0, f"rig {gap:.2f} pp below sim_node (bound 3 pp)"
