@@ -226,7 +226,9 @@ def test_clear_errors_does_not_stall_the_joint_states(ros_domain: int, tmp_path:
             assert not future.result().success
             during = [t for t in stamps if t0 <= t <= t1]
             gaps = np.diff([t0, *during, t1])
-            assert gaps.max() < 0.5, f"/joint_states stalled {gaps.max():.2f} s during the clear"
+            # A stalled timer shows the clear's whole wait (> 1.5 s, checked above); 1 s leaves room
+            # for scheduling on a loaded 2-core machine (one full-suite run saw a 0.55 s gap).
+            assert gaps.max() < 1.0, f"/joint_states stalled {gaps.max():.2f} s during the clear"
         finally:
             ex.shutdown(timeout_sec=2.0)
             node.destroy_node()
