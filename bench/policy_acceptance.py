@@ -22,7 +22,7 @@ import math
 from doggo_policy.contract import CONTROL_PERIOD_S
 from doggo_sim import cli
 from doggo_sim.experiments.evaluate import PAPER_CONDITIONS, RunResult, RunSpec, run_specs
-from doggo_sim.experiments.report.plan import RAMP_LIMIT_DEG, RAMP_RATES
+from doggo_sim.experiments.report.plan import RAMP_RATES, plan
 from doggo_sim.experiments.report.verdicts import (
     ROBOT_TILT_LIMIT_DEG,
     bench_tilt_when_robot_exceeds,
@@ -31,29 +31,23 @@ from doggo_sim.experiments.report.verdicts import (
 RAMP_BENCH_DEG = 20.0  #: the bench tilt up to which EG must stay within the tilt limit
 
 
-def _specs(policy: str | None, delay: int, seconds: float, hold_s: float) -> list[RunSpec]:
-    def spec(d: float, e: float, g: str, secs: float, **kw) -> RunSpec:
-        return RunSpec(
-            d, e, g, 0, secs, policy=policy if g == "EG" else None, latency_steps=delay, **kw
-        )
-
-    out = [spec(d, e, g, seconds) for d, e in PAPER_CONDITIONS for g in ("EG", "LEVEL")]
-    out += [spec(100.0, 90.0, g, seconds, disturbance="random") for g in ("EG", "LEVEL")]
-    out += [
-        spec(
-            100.0,
-            90.0,
-            g,
-            RAMP_LIMIT_DEG / r + 10.0,
-            disturbance="ramp",
-            ramp_rate_deg_s=r,
-            record_series=True,
-        )
-        for r in RAMP_RATES
-        for g in ("EG", "LEVEL")
+def _battery(policy: str | None, delay: int, seconds: float, hold_s: float) -> list[tuple]:
+    """(key, spec) pairs: the report's sine, random-bench and ramp runs of EG and LEVEL (its
+    plan, so the same lengths and settings), plus EG's holds."""
+    exps = plan(seconds, 0, policy, False, latency_steps=delay)
+    keep = ("EG", "LEVEL")
+    out = [
+        (("sine", s.delta_deg_s, s.epsilon_deg, s.group), s)
+        for s in exps["table"]
+        if s.group in keep
     ]
+    out += [(("random", s.group), s) for s in exps["random"] if s.group in keep]
+    out += [(("ramp", s.ramp_rate_deg_s, s.group), s) for s in exps["ramp"] if s.group in keep]
     if hold_s > 0:
-        out += [spec(d, e, "EG", hold_s, condition=f"hold{d:g}/{e:g}") for d, e in PAPER_CONDITIONS]
+        out += [
+            (("hold", d, e), RunSpec(d, e, "EG", 0, hold_s, policy=policy, latency_steps=delay))
+            for d, e in PAPER_CONDITIONS
+        ]
     return out
 
 
@@ -122,23 +116,13 @@ def _hold(rows: dict, failures: list[str], max_moved_m: float) -> str:
     )
 
 
-def _key(s: RunSpec) -> tuple:
-    if s.condition and s.condition.startswith("hold"):
-        return ("hold", s.delta_deg_s, s.epsilon_deg)
-    if s.disturbance == "ramp":
-        return ("ramp", s.ramp_rate_deg_s, s.group)
-    if s.disturbance == "random":
-        return ("random", s.group)
-    return ("sine", s.delta_deg_s, s.epsilon_deg, s.group)
-
-
 def check_delay(args: argparse.Namespace, delay: int) -> list[str]:
     """Run one delay's battery and print its lines; returns its failures."""
-    specs = _specs(args.policy, delay, args.duration_s, args.hold_s)
-    # The hold runs are plain sine runs: drop the marker before running them.
-    runnable = [RunSpec(**{**s.__dict__, "condition": None}) for s in specs]
-    results: list[RunResult] = run_specs(runnable, workers=args.workers, progress=False)
-    rows = {_key(s): r for s, r in zip(specs, results, strict=True)}
+    battery = _battery(args.policy, delay, args.duration_s, args.hold_s)
+    results: list[RunResult] = run_specs(
+        [spec for _, spec in battery], workers=args.workers, progress=False
+    )
+    rows = {key: r for (key, _), r in zip(battery, results, strict=True)}
     failures: list[str] = []
     lines = [_sine(rows, failures), _random(rows, failures), _ramps(rows, failures)]
     if args.hold_s > 0:

@@ -327,7 +327,7 @@ def test_ramp_episodes_tilt_the_bench_steadily_and_leave_the_curriculum_alone():
                     break
             assert tilts[-1] == pytest.approx(info["ramp_rate_deg_s"] * 3.0, abs=1.5)
             assert info["curriculum_level"] == pytest.approx(0.6)
-        sines = DoggoBalanceEnv(ramps.__class__(ramp_episode_fraction=0.0))
+        sines = DoggoBalanceEnv(DisturbanceConfig(ramp_episode_fraction=0.0))
         try:
             assert "ramp_rate_deg_s" not in sines.reset(seed=0)[1]
         finally:
