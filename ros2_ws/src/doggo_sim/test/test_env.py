@@ -140,6 +140,37 @@ def test_ramp_episodes_do_not_charge_the_feet_slip():
         env.close()
 
 
+def test_fall_penalty_is_charged_once_on_the_step_that_ends_the_episode():
+    """An episode that ends off the platform (here 3 cm from the centre) pays fall_penalty
+    on its last step and only there; the terms in ``info`` still add up to the reward."""
+    near = EpisodeConfig(max_drift_m=0.03)
+    e0 = DoggoBalanceEnv(noise=QUIET, episode=near)
+    e1 = DoggoBalanceEnv(noise=QUIET, episode=near, reward=RewardConfig(fall_penalty=100.0))
+    rng = np.random.default_rng(0)
+    try:
+        e0.reset(seed=1)
+        e1.reset(seed=1)
+        ended_at = None
+        for step in range(500):
+            a = 0.5 * rng.standard_normal(8)  # jerky commands walk the trunk off the centre
+            _, r0, t0, *_ = e0.step(a)
+            _, r1, t1, _, info = e1.step(a)
+            assert t0 == t1
+            assert sum(info[k] for k in REWARD_TERMS) == pytest.approx(r1, abs=1e-12)
+            if t1:
+                assert info["off_platform"] and info["reward_fall"] == -100.0
+                assert r1 == pytest.approx(r0 - 100.0, abs=1e-9)
+                ended_at = step
+                break
+            assert r1 == r0 and info["reward_fall"] == 0.0
+        assert ended_at, "the trunk never left the 3 cm disc (or left it on the first step)"
+    finally:
+        e0.close()
+        e1.close()
+    with pytest.raises(ValueError, match="fall_penalty"):
+        RewardConfig(fall_penalty=-1.0)
+
+
 def test_swing_weight_charges_the_legs_swing_from_the_stand_pose():
     from doggo_policy.kinematics import motors_to_leg
 
@@ -182,9 +213,10 @@ def test_reward_terms_in_info_add_up_to_the_reward():
             _, r, _, _, info = env.step(a)
             _, r0, _, _, info0 = plain.step(a)
             assert sum(info[k] for k in REWARD_TERMS) == pytest.approx(r, abs=1e-12)
-            assert all(info[k] < 0 for k in REWARD_TERMS[3:]), info
+            assert all(info[k] < 0 for k in REWARD_TERMS[3:-1]), info
+            assert info["reward_fall"] == 0.0  # no episode end yet
             assert info["reward_tilt"] == pytest.approx(-10.0 * info["tilt_robot_rad"])
-            assert [info0[k] for k in REWARD_TERMS[3:]] == [0.0] * 5
+            assert [info0[k] for k in REWARD_TERMS[3:]] == [0.0] * 6
             assert r0 == 1.0 + info0["reward_orientation"] + info0["reward_position"]
     finally:
         env.close()

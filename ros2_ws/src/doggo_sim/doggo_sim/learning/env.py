@@ -58,6 +58,7 @@ REWARD_TERMS = (
     "reward_drift",
     "reward_slip",
     "reward_swing",
+    "reward_fall",
 )
 
 
@@ -334,6 +335,9 @@ class DoggoBalanceEnv(gym.Env):
         max_drift = self.episode.max_drift_m
         off_platform = max_drift is not None and math.hypot(pos1[0], pos1[1]) > max_drift
         terminated = fell or off_platform
+        if terminated and self.reward.fall_penalty:
+            reward -= self.reward.fall_penalty
+            terms["reward_fall"] = -self.reward.fall_penalty
         self._fell = fell
         truncated = self._step >= self.episode_steps
         obs = self._observe(quat1, joints)
@@ -377,7 +381,7 @@ class DoggoBalanceEnv(gym.Env):
         reward = 1.0 - orientation - position
         for cost in costs:
             reward -= cost
-        signed = (1.0, -orientation, -position, *(-c if c else 0.0 for c in costs))
+        signed = (1.0, -orientation, -position, *(-c if c else 0.0 for c in costs), 0.0)
         return reward, dict(zip(REWARD_TERMS, signed, strict=True))
 
     def render(self) -> np.ndarray | None:

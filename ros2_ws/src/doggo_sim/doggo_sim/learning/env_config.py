@@ -74,7 +74,14 @@ class RewardConfig:
     ``tilt_weight * theta_z``; ``action_rate_weight * ||a - a_prev||^2``; ``drift_weight * d``
     (d: the trunk's horizontal distance from the platform centre [m]); ``slip_weight * s`` (s:
     the feet's summed speed along the platform [m/s]); ``swing_weight * sum_legs (theta -
-    theta_stand)^2`` (theta: a leg's virtual leg angle [rad]).
+    theta_stand)^2`` (theta: a leg's virtual leg angle [rad]); ``fall_penalty`` once, on the
+    step that ends the episode by a fall or by leaving the platform.
+
+    Where the shaping makes a step's reward negative (``tilt_weight`` 10 does from 5.7 deg of
+    robot tilt on, as on a steep ramp), ending the episode pays: its value is 0, staying up's is
+    negative.  A ``fall_penalty`` above the discounted return of the worst state that stays up,
+    ``(tilt_weight * pi / 2 - 1) / (1 - gamma)`` (73.5 at weight 10 and gamma 0.8), takes that
+    reason to fall away.
     """
 
     k: float = 0.01
@@ -83,11 +90,12 @@ class RewardConfig:
     drift_weight: float = 0.0
     slip_weight: float = 0.0
     swing_weight: float = 0.0
+    fall_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         _check_non_negative(
             self, "k", "tilt_weight", "action_rate_weight", "drift_weight", "slip_weight",
-            "swing_weight",
+            "swing_weight", "fall_penalty",
         )  # fmt: skip
 
 

@@ -34,6 +34,7 @@ from stable_baselines3.common.utils import configure_logger
 from doggo_sim import cli
 from doggo_sim.learning.export import actor_from_sac, export_policy, save_checkpoint
 from doggo_sim.learning.monitor import TrainingMonitor
+from doggo_sim.learning.replay_relabel import charge_falls_in_file
 from doggo_sim.learning.sac_model import load_model, new_model, training_env
 from doggo_sim.learning.train_config import DEFAULT_CONFIG_PATH, TrainConfig, load_config
 from doggo_sim.learning.typed_config import ConfigError
@@ -83,9 +84,11 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False, progress: bool 
     return out
 
 
-def init_from(source: Path, run_dir: Path) -> None:
+def init_from(source: Path, run_dir: Path, fall_penalty: float = 0.0) -> None:
     """Copy ``source``'s checkpoint into the new ``run_dir`` (ValueError if there is none, or
-    if ``run_dir`` already has one: use ``--resume`` there)."""
+    if ``run_dir`` already has one: use ``--resume`` there).  Where the new stage's
+    ``fall_penalty`` differs from the source run's, the copied buffer's falls are re-rewarded
+    with the new one (:mod:`~doggo_sim.learning.replay_relabel`)."""
     src, dst = source / "checkpoints", run_dir / "checkpoints"
     names = ("latest_model.zip", "latest_buffer.pkl", "latest.json")
     missing = [n for n in names if not (src / n).is_file()]
@@ -96,6 +99,10 @@ def init_from(source: Path, run_dir: Path) -> None:
     dst.mkdir(parents=True, exist_ok=True)
     for n in names:
         shutil.copy2(src / n, dst / n)
+    change = fall_penalty - load_config(source / "config.yaml").env.fall_penalty
+    if change:
+        falls = charge_falls_in_file(dst / "latest_buffer.pkl", change)
+        print(f"init-from: {falls} falls in the buffer re-rewarded by {-change:+g}")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -151,8 +158,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.init_from is not None:
         try:
-            init_from(args.init_from, args.run_dir)
-        except (OSError, ValueError) as exc:
+            init_from(args.init_from, args.run_dir, cfg.env.fall_penalty)
+        except (OSError, ValueError, ConfigError) as exc:
             print(f"train: error: {exc}", file=sys.stderr)
             return 2
     resume = args.resume or args.init_from is not None

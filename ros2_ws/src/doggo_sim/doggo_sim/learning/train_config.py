@@ -40,6 +40,8 @@ class EnvSettings:
     drift_weight: float = 2.0
     slip_weight: float = 0.0
     swing_weight: float = 20.0
+    #: Charged once when an episode ends by a fall or off the platform (RewardConfig).
+    fall_penalty: float = 0.0
     max_drift_m: float | None = 0.3
     curriculum: bool = True
     #: Share of training episodes that are a ramp (``DisturbanceConfig.ramp_episode_fraction``).
@@ -71,6 +73,7 @@ class EnvSettings:
             drift_weight=self.drift_weight,
             slip_weight=self.slip_weight,
             swing_weight=self.swing_weight,
+            fall_penalty=self.fall_penalty,
         )
 
     def noise_config(self, latency_steps: int = 0) -> env_config.NoiseConfig:
