@@ -99,3 +99,21 @@ def test_stays_level_and_on_the_spot_for_two_minutes(delta):
     assert ep.tilts.eta_percent >= 80.0, ep.tilts.eta_percent
     moved = ep.stance_moved_m
     assert moved < 0.05, f"the robot walked {moved * 100:.1f} cm on the platform in 120 s"
+
+
+@pytest.mark.parametrize(("rate", "margin_deg"), [(1.0, 0.5), (5.0, 0.05)])
+def test_holds_on_the_ramps_about_as_long_as_level(rate, margin_deg):
+    """The ramps of Figs. 11-12: both controllers end where the feet slide away (LEVEL at
+    41.0 / 42.7 deg of bench tilt); a file that tips itself over earlier, as the previous file
+    did at 35.6 / 38.9 deg, fails.  The margins are 0.5 deg at 1 deg/s (the file: 0.09 deg
+    before LEVEL) and 0.05 deg at 5 deg/s (the file: level with it)."""
+    from doggo_sim.experiments.evaluate import RunSpec, run_specs
+
+    specs = [
+        RunSpec(100.0, 90.0, g, 0, 45.0 / rate + 10.0, disturbance="ramp", ramp_rate_deg_s=rate)
+        for g in ("EG", "LEVEL")
+    ]
+    eg, level = run_specs(specs, workers=1, progress=False)
+    assert level.fell, "LEVEL no longer falls off the ramp: the check needs a new reference"
+    eg_at = eg.bench_tilt_at_fall_deg if eg.fell else 90.0
+    assert eg_at >= level.bench_tilt_at_fall_deg - margin_deg, (eg_at, level.bench_tilt_at_fall_deg)

@@ -291,6 +291,6 @@ def test_emulated_rig_eta_matches_sim(ros):
     assert rig["mean_tilt_robot_deg"] < rig["mean_tilt_bench_deg"], rig
     # The bound: 3 pp. The bundled file holds at 0-3 periods of observation delay
     # (docs/training.md), so the rig's 2-3 periods, varying with the machine's load, cost it
-    # little: two runs here gave gaps of -0.35 and -0.26 pp (the rig slightly better).
+    # little: one run here gave +0.62 pp (the previous file: -0.35 and -0.26 pp).
     gap = sim["eta_pf_percent"] - rig["eta_pf_percent"]
     assert gap <= 3.0, f"rig {gap:.2f} pp below sim_node (bound 3 pp)"

@@ -1,7 +1,7 @@
 # Stage 4 of the bundled file: stage 3's run after 240,000 steps, trained on with
 #   train --config config/scratch_rig_stage4_still.yaml --init-from RUN3 --run-dir RUN4
-# The bundled file is this run's actor at 300,000 steps (policies/step_0300000.pt). Changes
-# against stage 3:
+# to 325,000 steps; stage 5 (scratch_rig_stage5_falls.yaml) goes on from there. The previous
+# bundled file was this run's actor at 300,000 steps. Changes against stage 3:
 # - env.slip_weight 2.0 (was 0.5): stage 3's file kept its trunk level but its feet moved about
 #   10 cm in 120 s at 200/90; charging the slip 4x harder brings that to 2.4 cm (at most 6.4 cm
 #   over the 18 conditions);
@@ -9,7 +9,7 @@
 #   the slip charged on ramps too, the file of step 300,000 fell off the ramps at 28.8 / 29.3 deg
 #   of bench tilt (1 / 5 deg/s) instead of 35.6 / 38.9 deg.
 seed: 0
-total_steps: 300000
+total_steps: 325000
 env:
   delta_deg_s: 100.0
   epsilon_deg: 90.0
