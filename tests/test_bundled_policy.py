@@ -107,12 +107,11 @@ def test_holds_on_the_ramps_about_as_long_as_level(rate, margin_deg):
     41.0 / 42.7 deg of bench tilt); a file that tips itself over earlier, as the previous file
     did at 35.6 / 38.9 deg, fails.  The margins are 0.5 deg at 1 deg/s (the file: 0.09 deg
     before LEVEL) and 0.05 deg at 5 deg/s (the file: level with it)."""
-    from doggo_sim.experiments.evaluate import RunSpec, run_specs
+    from doggo_sim.experiments.evaluate import run_specs
+    from doggo_sim.experiments.report.plan import plan
 
-    specs = [
-        RunSpec(100.0, 90.0, g, 0, 45.0 / rate + 10.0, disturbance="ramp", ramp_rate_deg_s=rate)
-        for g in ("EG", "LEVEL")
-    ]
+    ramps = {(s.group, s.ramp_rate_deg_s): s for s in plan(30.0, 0, None, False)["ramp"]}
+    specs = [ramps[(g, rate)] for g in ("EG", "LEVEL")]
     eg, level = run_specs(specs, workers=1, progress=False)
     assert level.fell, "LEVEL no longer falls off the ramp: the check needs a new reference"
     eg_at = eg.bench_tilt_at_fall_deg if eg.fell else 90.0

@@ -328,16 +328,15 @@ class DoggoBalanceEnv(gym.Env):
         tilt = tilt_from_quaternion(quat1)
         tilt_bench = self.world.tilt_bench()
         self._tilts.add(tilt_bench, tilt)
-        joints = self.world.joint_states()  # read once: the swing term and the observation
-        reward, terms = self._reward(a, (pos0, pos1), (eul0, self._euler), tilt, joints[0])
-        self._prev_action = a
         fell = tilt >= math.pi / 2
         max_drift = self.episode.max_drift_m
         off_platform = max_drift is not None and math.hypot(pos1[0], pos1[1]) > max_drift
         terminated = fell or off_platform
-        if terminated and self.reward.fall_penalty:
-            reward -= self.reward.fall_penalty
-            terms["reward_fall"] = -self.reward.fall_penalty
+        joints = self.world.joint_states()  # read once: the swing term and the observation
+        reward, terms = self._reward(
+            a, (pos0, pos1), (eul0, self._euler), tilt, joints[0], terminated
+        )
+        self._prev_action = a
         self._fell = fell
         truncated = self._step >= self.episode_steps
         obs = self._observe(quat1, joints)
@@ -354,6 +353,7 @@ class DoggoBalanceEnv(gym.Env):
         eulers: tuple[Any, Any],
         tilt: float,
         q: np.ndarray,
+        ended: bool,
     ) -> tuple[float, dict[str, float]]:
         """Eq. 2 minus the shaping terms, and each term's signed contribution (``REWARD_TERMS``).
 
@@ -377,11 +377,12 @@ class DoggoBalanceEnv(gym.Env):
             * sum((t - t0) ** 2 for t, t0 in zip(leg_swing(q), _NOMINAL_SWING, strict=True))
             if w.swing_weight
             else 0.0,
+            w.fall_penalty if ended else 0.0,
         )
         reward = 1.0 - orientation - position
         for cost in costs:
             reward -= cost
-        signed = (1.0, -orientation, -position, *(-c if c else 0.0 for c in costs), 0.0)
+        signed = (1.0, -orientation, -position, *(-c if c else 0.0 for c in costs))
         return reward, dict(zip(REWARD_TERMS, signed, strict=True))
 
     def render(self) -> np.ndarray | None:
