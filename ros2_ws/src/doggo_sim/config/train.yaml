@@ -30,6 +30,7 @@ sac:
   gamma: 0.8
   learning_starts: 500
   ent_coef: auto_0.005
+  target_entropy: auto
   net_arch: [256, 256]
 # Domain randomisation for the real robot (ranges centred on the rig-facing model, see
 # docs/actuator.md): trunk mass 3-5 kg, foot friction 0.6-1.1, motor strength (real / configured

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import itertools
 import math
+import zipfile
 
 import numpy as np
 import pytest
@@ -177,6 +178,8 @@ def test_init_from_starts_a_new_stage_from_another_runs_checkpoint(tmp_path, cap
     stage = yaml.safe_load(cfg_path.read_text())
     stage["total_steps"] = 500
     stage["env"]["ramp_episode_fraction"] = 1.0
+    stage["sac"]["target_entropy"] = -12.0
+    stage["sac"]["learning_rate"] = 0.0002
     stage_path = tmp_path / "stage.yaml"
     stage_path.write_text(yaml.safe_dump(stage))
     argv = ["--config", str(stage_path), "--run-dir", str(second), "--no-progress"]
@@ -189,6 +192,9 @@ def test_init_from_starts_a_new_stage_from_another_runs_checkpoint(tmp_path, cap
     assert (
         yaml.safe_load((second / "config.yaml").read_text())["env"]["ramp_episode_fraction"] == 1.0
     )
+    # The new stage's SAC settings replace those saved with the first run's model.
+    saved = json.loads(zipfile.ZipFile(second / "checkpoints" / "latest_model.zip").read("data"))
+    assert (saved["target_entropy"], saved["learning_rate"]) == (-12.0, 0.0002)
     # A second stage into a run that has its own checkpoint, or from one without: exit 2.
     assert main([*argv, "--init-from", str(first)]) == 2
     assert "already has a checkpoint" in capsys.readouterr().err

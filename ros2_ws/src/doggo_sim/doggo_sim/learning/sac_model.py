@@ -172,9 +172,15 @@ def new_model(cfg: TrainConfig, env: gym.Env, tensorboard_log: str | None = None
 def load_model(
     cfg: TrainConfig, path: Path, env: gym.Env, tensorboard_log: str | None = None
 ) -> WarmStartSAC:
-    """A checkpoint's model (``save_checkpoint``), with its replay buffer beside it."""
+    """A checkpoint's model (``save_checkpoint``), with its replay buffer beside it; the
+    config's SAC settings (:meth:`~.train_config.SacSettings.stage_kwargs`) replace the
+    checkpoint's, so a new stage's learning rate or target entropy takes effect."""
     model = WarmStartSAC.load(
-        path, env=env, tensorboard_log=tensorboard_log, actor_lr_scale=cfg.sac.actor_lr_scale
+        path,
+        env=env,
+        tensorboard_log=tensorboard_log,
+        actor_lr_scale=cfg.sac.actor_lr_scale,
+        **cfg.sac.stage_kwargs(),
     )
     model.load_replay_buffer(path.parent / "latest_buffer.pkl")
     return model

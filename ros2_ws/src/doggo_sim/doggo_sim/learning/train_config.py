@@ -106,6 +106,9 @@ class SacSettings:
     train_freq: int = 1
     gradient_steps: int = 1
     ent_coef: str | float = "auto_0.005"
+    #: The entropy SB3's automatic ent_coef steers the actor to ("auto": -8, minus the number
+    #: of actions). Lower lets the tanh-squashed actor reach nearer its bounds.
+    target_entropy: str | float = "auto"
     net_arch: tuple[int, ...] = (256, 256)
     #: The Gaussian head's initial log std (SB3's std ~ 1 only teaches the robot to fall).
     initial_log_std: float = -2.0
@@ -127,7 +130,17 @@ class SacSettings:
             "train_freq": self.train_freq,
             "gradient_steps": self.gradient_steps,
             "ent_coef": self.ent_coef,
+            "target_entropy": self.target_entropy,
         }
+
+    def stage_kwargs(self) -> dict[str, Any]:
+        """The settings a loaded model takes from the config (``--resume`` / ``--init-from``):
+        all of :meth:`sb3_kwargs` but the replay buffer's size and the entropy coefficient,
+        which the checkpoint's buffer and optimised coefficient carry."""
+        kwargs = self.sb3_kwargs()
+        for kept in ("buffer_size", "ent_coef"):
+            del kwargs[kept]
+        return kwargs
 
 
 @dataclass(frozen=True)
