@@ -255,8 +255,18 @@ def create_node(finder: Finder | None = None, **node_kwargs) -> ODriveNode:
 GIL_SWITCH_INTERVAL_S = 0.001
 
 
+#: Signals received (SIGINT / SIGTERM): the spin loop of :func:`main` ends on the first.
+_STOP_SIGNALS: list[int] = []
+#: How often the spin loop of :func:`main` looks for a stop signal [s].
+_STOP_POLL_S = 0.05
+
+
 def _interrupt(signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+    """Only record the signal. Raising KeyboardInterrupt here could land while the main thread
+    holds the executor's thread-pool semaphore; a worker thread then waits on it for ever and
+    the process never exits (seen about once in 20 stops; py-spy: a ThreadPoolExecutor worker in
+    Semaphore.release, the main thread joining it at exit)."""
+    _STOP_SIGNALS.append(signum)
 
 
 def make_executor(context=None) -> MultiThreadedExecutor:
@@ -267,8 +277,9 @@ def make_executor(context=None) -> MultiThreadedExecutor:
 def main(args: list[str] | None = None) -> None:
     """Entry point ``odrive_node``.
 
-    SIGINT / SIGTERM interrupt the spin while the context is still valid (rclpy's own handler
-    would shut it down first), so the bridge idles the axes and logs before the shutdown.
+    SIGINT / SIGTERM end the spin while the context is still valid (rclpy's own handler would
+    shut it down first), so the bridge idles the axes and logs before the shutdown. The handler
+    only records the signal; the loop looks for it every ``_STOP_POLL_S``.
     """
     import sys
 
@@ -280,7 +291,8 @@ def main(args: list[str] | None = None) -> None:
     executor = make_executor()
     executor.add_node(node)
     try:
-        executor.spin()
+        while not _STOP_SIGNALS and rclpy.ok():
+            executor.spin_once(timeout_sec=_STOP_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
