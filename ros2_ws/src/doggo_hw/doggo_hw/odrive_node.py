@@ -264,7 +264,7 @@ _STOP_POLL_S = 0.05
 def _interrupt(signum: int, _frame: object) -> None:
     """Only record the signal. Raising KeyboardInterrupt here could land while the main thread
     holds the executor's thread-pool semaphore; a worker thread then waits on it for ever and
-    the process never exits (seen about once in 20 stops; py-spy: a ThreadPoolExecutor worker in
+    the process never exits (2 of 24 runs of a test that stops it; py-spy: a pool worker in
     Semaphore.release, the main thread joining it at exit)."""
     _STOP_SIGNALS.append(signum)
 
