@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # numpy only where an array helper is called (the module stays pure)
     import numpy as np
 
-CONTRACT_VERSION = "1.0.0"
+CONTRACT_VERSION = "1.1.0"  #: 1.1: phi 0.35 -> 0.5 rad
 
 # --------------------------------------------------------------------------------------------
 # Joints
@@ -66,8 +66,9 @@ _NOMINAL_M = NOMINAL_GAMMA_RAD - math.pi / 2.0  # m_alpha = theta + gamma - pi/2
 NOMINAL_POSITIONS: tuple[float, ...] = tuple(
     _NOMINAL_M if motor == "alpha" else -_NOMINAL_M for _ in LEG_NAMES for motor in MOTOR_NAMES
 )
-#: phi of Eq. 3 [rad]: a policy action a in [-1, 1] maps to target = nominal + phi * a.
-ACTION_SCALE_RAD: tuple[float, ...] = (0.35,) * NUM_JOINTS
+#: phi of Eq. 3 [rad]: a policy action a in [-1, 1] maps to target = nominal + phi * a
+#: (0.5: LEVEL keeps its tilt under 2 deg to 22.8 deg of bench tilt; at 0.35 only to 17.1).
+ACTION_SCALE_RAD: tuple[float, ...] = (0.5,) * NUM_JOINTS
 #: Hard joint limits [rad] every command is clamped to (keeps the five-bar valid:
 #: gamma stays inside (0.37, 2.77) rad, the leg between 0.075 and 0.243 m).
 JOINT_LOWER_RAD: tuple[float, ...] = (-1.2,) * NUM_JOINTS
