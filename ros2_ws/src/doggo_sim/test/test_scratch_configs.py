@@ -86,15 +86,14 @@ STAGE2 = {
     [
         ("scratch_rig_stage2_feet.yaml", STAGE2),
         ("scratch_rig_stage3_ramps.yaml", STAGE2 | {"env.ramp_episode_fraction"}),
-        ("scratch_rig_stage4_still.yaml", STAGE2 | {"env.ramp_episode_fraction"}),
         (
-            "scratch_rig_stage5_falls.yaml",
+            "scratch_rig_stage4_falls.yaml",
             STAGE2 | {"env.ramp_episode_fraction", "env.fall_penalty"},
         ),
     ],
 )
 def test_later_stages_change_only_what_they_say_and_stay_without_a_teacher(name, changed):
-    """The bundled file's stages 2-5 go on from scratch_rig.yaml's run (--init-from):
+    """The bundled file's stages 2-4 go on from scratch_rig.yaml's run (--init-from):
     still no demonstrations and no cloning, and only their documented settings differ."""
     base = load_config(CONFIG_DIR / "scratch_rig.yaml")
     stage = load_config(CONFIG_DIR / name)
@@ -108,11 +107,10 @@ def test_the_stages_chain_in_steps_and_raise_what_they_say():
     names = [
         "scratch_rig_stage2_feet.yaml",
         "scratch_rig_stage3_ramps.yaml",
-        "scratch_rig_stage4_still.yaml",
-        "scratch_rig_stage5_falls.yaml",
+        "scratch_rig_stage4_falls.yaml",
     ]
     stages = [load_config(CONFIG_DIR / n) for n in names]
-    assert [s.total_steps for s in stages] == [125_000, 240_000, 325_000, 390_000]
-    assert [s.env.slip_weight for s in stages] == [0.5, 0.5, 2.0, 2.0]
-    assert [s.env.ramp_episode_fraction for s in stages] == [0.0, 0.4, 0.7, 0.7]
-    assert [s.env.fall_penalty for s in stages] == [0.0, 0.0, 0.0, 30.0]
+    assert [s.total_steps for s in stages] == [125_000, 240_000, 315_000]
+    assert [s.env.slip_weight for s in stages] == [0.5, 0.5, 2.0]
+    assert [s.env.ramp_episode_fraction for s in stages] == [0.0, 0.4, 0.7]
+    assert [s.env.fall_penalty for s in stages] == [0.0, 0.0, 30.0]

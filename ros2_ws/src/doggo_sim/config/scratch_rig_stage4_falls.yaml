@@ -1,15 +1,21 @@
 # Stage 4 of the bundled file: stage 3's run after 240,000 steps, trained on with
-#   train --config config/scratch_rig_stage4_still.yaml --init-from RUN3 --run-dir RUN4
-# to 325,000 steps; stage 5 (scratch_rig_stage5_falls.yaml) goes on from there. The previous
-# bundled file was this run's actor at 300,000 steps. Changes against stage 3:
-# - env.slip_weight 2.0 (was 0.5): stage 3's file kept its trunk level but its feet moved about
-#   10 cm in 120 s at 200/90; charging the slip 4x harder brings that to 2.4 cm (at most 6.4 cm
-#   over the 18 conditions);
-# - env.ramp_episode_fraction 0.7 (was 0.4), and ramp episodes no longer charge the slip: with
-#   the slip charged on ramps too, the file of step 300,000 fell off the ramps at 28.8 / 29.3 deg
-#   of bench tilt (1 / 5 deg/s) instead of 35.6 / 38.9 deg.
+#   train --config config/scratch_rig_stage4_falls.yaml --init-from RUN3 --run-dir RUN4
+# The bundled file is this run's actor at its last step (total_steps). Changes against stage 3:
+# - env.slip_weight 2.0 (was 0.5): stage 3's files keep the trunk level but their feet walk
+#   (about 10 cm in 120 s at 200/90 with phi 0.35); charging the slip 4x harder holds them;
+# - env.ramp_episode_fraction 0.7 (was 0.4), and ramp episodes do not charge the slip: with the
+#   slip charged on ramps too, files fell off the ramps at 28.8 / 29.3 deg of bench tilt;
+# - env.fall_penalty 30: charged once when an episode ends by a fall or off the platform. With
+#   tilt weight 10 every step's reward is negative beyond 5.7 deg of robot tilt, so without it a
+#   fall paid and the files tipped themselves off the ramps early. --init-from re-rewards the
+#   buffer's falls by -30. A penalty of 100 (the worst-case bound, 73.5, rounded up) gave files
+#   whose feet walked further in 120 s (docs/experiments.md, "A fall penalty for the ramps");
+# - total_steps: with phi 0.5 rad (contract 1.1.0) this stage falls apart 60,000-90,000 steps
+#   in (eta_PF 94 % -> 12 % at 100/90 within 10,000 steps, seeds 0 and 1), so it stops before.
+#   Up to contract 1.0.0 these settings were two stages (slip and ramps, then the fall
+#   penalty); with phi 0.5 the first of them fell apart the same way before the penalty came.
 seed: 0
-total_steps: 325000
+total_steps: 315000
 env:
   delta_deg_s: 100.0
   epsilon_deg: 90.0
@@ -24,6 +30,7 @@ env:
   swing_weight: 20.0
   max_drift_m: 0.3
   slip_weight: 2.0
+  fall_penalty: 30.0
   ramp_episode_fraction: 0.7
   ramp_episode_rate_deg_s: [2.0, 5.0]
   curriculum: true
