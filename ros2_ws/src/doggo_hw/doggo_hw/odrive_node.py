@@ -293,7 +293,7 @@ def main(args: list[str] | None = None) -> None:
     try:
         while not _STOP_SIGNALS and rclpy.ok():
             executor.spin_once(timeout_sec=_STOP_POLL_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         executor.shutdown(timeout_sec=2.0)

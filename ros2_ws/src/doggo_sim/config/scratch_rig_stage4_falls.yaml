@@ -10,8 +10,9 @@
 #   fall paid and the files tipped themselves off the ramps early. --init-from re-rewards the
 #   buffer's falls by -30. A penalty of 100 (the worst-case bound, 73.5, rounded up) gave files
 #   whose feet walked further in 120 s (docs/experiments.md, "A fall penalty for the ramps");
-# - total_steps: with phi 0.5 rad (contract 1.1.0) this stage falls apart 60,000-90,000 steps
-#   in (eta_PF 94 % -> 12 % at 100/90 within 10,000 steps, seeds 0 and 1), so it stops before.
+# - total_steps: with phi 0.5 rad (contract 1.1.0) this stage falls apart 45,000-100,000 steps
+#   in (eta_PF at 100/90, seed 0: 93.5 % at 315,000, 87.5 % at 330,000, 12.1 % at 340,000;
+#   seed 1: 92.0 % at 280,000, -0.2 % at 305,000), so it stops at 315,000.
 #   Up to contract 1.0.0 these settings were two stages (slip and ramps, then the fall
 #   penalty); with phi 0.5 the first of them fell apart the same way before the penalty came.
 seed: 0

@@ -12,8 +12,9 @@ The gains are tuned per observation delay by a grid search at the training condi
 (the report evaluates seed 0), ranked by mean eta_PF, falls excluded.  Results on the sim
 anchored to the rig's ODrive cascade (docs/actuator.md), with contract 1.1.0's command range
 (phi 0.5 rad): no delay kp 4, ki 16 (88.7 %); 1 period kp 1, ki 8 (77.1 %); 2 periods kp 0.5,
-ki 8 (75.8 %); 3 periods kp 0.25, ki 8 (75.5 %), the same gains as with phi 0.35.  Higher gains fall as soon as there is delay: the legs' rocking mode is lightly
-damped, and the integral term, which does the levelling, adds phase lag.
+ki 8 (75.8 %); 3 periods kp 0.25, ki 8 (75.5 %), the same gains as with phi 0.35.  Higher
+gains fall as soon as there is delay: the legs' rocking mode is lightly damped, and the
+integral term, which does the levelling, adds phase lag.
 """
 
 from __future__ import annotations
