@@ -124,20 +124,26 @@ def test_slip_weight_charges_the_feet_slip_speed():
         RewardConfig(slip_weight=-1.0)
 
 
-def test_ramp_episodes_do_not_charge_the_feet_slip():
+@pytest.mark.parametrize("ramp_slip_weight", [0.0, 1.5])
+def test_ramp_episodes_charge_the_feet_slip_at_ramp_slip_weight(ramp_slip_weight):
+    """On a ramp episode the slip costs ``ramp_slip_weight`` (default 0), not ``slip_weight``."""
     ramps = DisturbanceConfig(ramp_episode_fraction=1.0, ramp_episode_rate_deg_s=(5.0, 5.0))
-    env = DoggoBalanceEnv(ramps, noise=QUIET, reward=RewardConfig(slip_weight=3.0))
+    reward = RewardConfig(slip_weight=3.0, ramp_slip_weight=ramp_slip_weight)
+    env = DoggoBalanceEnv(ramps, noise=QUIET, reward=reward)
     try:
         env.reset(seed=1)
         rng = np.random.default_rng(0)
         slid = 0.0
         for _ in range(100):
             *_, info = env.step(0.5 * rng.standard_normal(8))
-            slid += env.world.foot_slip_speed()
-            assert info["reward_slip"] == 0.0
+            slip = env.world.foot_slip_speed()
+            slid += slip
+            assert info["reward_slip"] == pytest.approx(-ramp_slip_weight * slip, abs=1e-12)
         assert slid > 0.3  # the feet did slide: there was something to charge
     finally:
         env.close()
+    with pytest.raises(ValueError, match="ramp_slip_weight"):
+        RewardConfig(ramp_slip_weight=-1.0)
 
 
 def test_fall_penalty_is_charged_once_on_the_step_that_ends_the_episode():

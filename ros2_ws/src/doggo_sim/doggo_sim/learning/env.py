@@ -290,12 +290,11 @@ class DoggoBalanceEnv(gym.Env):
         obs = self._observe(self._pose[1])
         return obs, self._info(tilt_from_quaternion(self._pose[1]), self.world.tilt_bench())
 
-    def _slip_cost(self, weight: float) -> float:
-        """``weight`` x the feet's slip speed; nothing on ramp episodes, which test how far the
-        robot stays up (the feet may slide there), not whether it stays on the spot."""
-        if not weight or self._ramp_episode:
-            return 0.0
-        return weight * self.world.foot_slip_speed()
+    def _slip_cost(self, w: RewardConfig) -> float:
+        """The feet's slip speed times ``slip_weight``, or ``ramp_slip_weight`` on a ramp
+        episode (0 by default: a ramp tests how far the robot stays up, not where it stands)."""
+        weight = w.ramp_slip_weight if self._ramp_episode else w.slip_weight
+        return weight * self.world.foot_slip_speed() if weight else 0.0
 
     def _maybe_ramp(self, cfg: ProfileConfig) -> ProfileConfig:
         """This episode's bench as a ramp, drawn with ``ramp_episode_fraction`` (no draw, and
@@ -372,7 +371,7 @@ class DoggoBalanceEnv(gym.Env):
             if w.action_rate_weight
             else 0.0,
             w.drift_weight * math.hypot(pos1[0], pos1[1]) if w.drift_weight else 0.0,
-            self._slip_cost(w.slip_weight),
+            self._slip_cost(w),
             w.swing_weight
             * sum((t - t0) ** 2 for t, t0 in zip(leg_swing(q), _NOMINAL_SWING, strict=True))
             if w.swing_weight

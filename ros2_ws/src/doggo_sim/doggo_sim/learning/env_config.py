@@ -51,7 +51,8 @@ class DisturbanceConfig:
     #: Training only: the share of episodes that are a ramp instead (rate drawn uniformly from
     #: ``ramp_episode_rate_deg_s``, about a uniformly drawn horizontal axis, up to
     #: ``ramp_limit_deg``), so that the policy meets the large static tilts of Figs. 11-12.
-    #: Ramp episodes do not move the curriculum, and their feet's slip is not charged.
+    #: Ramp episodes do not move the curriculum; their feet's slip is charged at
+    #: ``RewardConfig.ramp_slip_weight``.
     ramp_episode_fraction: float = 0.0
     ramp_episode_rate_deg_s: tuple[float, float] = (2.0, 5.0)
 
@@ -75,7 +76,8 @@ class RewardConfig:
     (d: the trunk's horizontal distance from the platform centre [m]); ``slip_weight * s`` (s:
     the feet's summed speed along the platform [m/s]); ``swing_weight * sum_legs (theta -
     theta_stand)^2`` (theta: a leg's virtual leg angle [rad]); ``fall_penalty`` once, on the
-    step that ends the episode by a fall or by leaving the platform.
+    step that ends the episode by a fall or by leaving the platform.  On ramp episodes the slip
+    is charged at ``ramp_slip_weight`` instead of ``slip_weight``.
 
     Where the shaping makes a step's reward negative (``tilt_weight`` 10 does from 5.7 deg of
     robot tilt on, as on a steep ramp), ending the episode pays: its value is 0, staying up's is
@@ -91,11 +93,12 @@ class RewardConfig:
     slip_weight: float = 0.0
     swing_weight: float = 0.0
     fall_penalty: float = 0.0
+    ramp_slip_weight: float = 0.0
 
     def __post_init__(self) -> None:
         _check_non_negative(
             self, "k", "tilt_weight", "action_rate_weight", "drift_weight", "slip_weight",
-            "swing_weight", "fall_penalty",
+            "swing_weight", "fall_penalty", "ramp_slip_weight",
         )  # fmt: skip
 
 

@@ -39,6 +39,8 @@ class EnvSettings:
     action_rate_weight: float = 0.1
     drift_weight: float = 2.0
     slip_weight: float = 0.0
+    #: The slip charge on ramp episodes (``RewardConfig.ramp_slip_weight``).
+    ramp_slip_weight: float = 0.0
     swing_weight: float = 20.0
     #: Charged once when an episode ends by a fall or off the platform (RewardConfig).
     fall_penalty: float = 0.0
@@ -72,6 +74,7 @@ class EnvSettings:
             action_rate_weight=self.action_rate_weight,
             drift_weight=self.drift_weight,
             slip_weight=self.slip_weight,
+            ramp_slip_weight=self.ramp_slip_weight,
             swing_weight=self.swing_weight,
             fall_penalty=self.fall_penalty,
         )
