@@ -168,6 +168,11 @@ def test_train_export_resume(tmp_path):
     assert summary["best_eta_pf"] == pytest.approx(99.0)
     assert (run / "best_policy.pt").read_bytes() == best_before
     assert len((run / "eval.csv").read_text().strip().splitlines()) > len(rows) + 1
+    # A run resumed at its budget only evaluates and exports (it crashed on that before).
+    n_rows = len((run / "eval.csv").read_text().strip().splitlines())
+    assert main(["--run-dir", str(run), "--resume", "--no-progress"]) == 0
+    assert len((run / "eval.csv").read_text().strip().splitlines()) == n_rows + 1
+    assert json.loads((run / "summary.json").read_text())["steps"] == summary["steps"]
 
 
 def test_init_from_starts_a_new_stage_from_another_runs_checkpoint(tmp_path, capsys):

@@ -69,6 +69,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume: bool = False, progress: bool 
             tb_log_name="sac",
             progress_bar=False,
         )
+    else:  # already at the budget (a finished run resumed): evaluate and export only
+        cb.init_callback(model)
     save_checkpoint(model, run_dir)
     res = cb.evaluate_now()
     out = run_dir / "policy.pt"
@@ -122,7 +124,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--randomize", action="store_true", help="enable domain randomisation")
     start = ap.add_mutually_exclusive_group()
-    start.add_argument("--resume", action="store_true", help="continue from run-dir/checkpoints")
+    start.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from run-dir/checkpoints under the run's own config.yaml (--config is "
+        "not read; --total-steps and the other flags still apply)",
+    )
     start.add_argument(
         "--init-from",
         type=Path,
@@ -151,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     resumed = args.run_dir / "config.yaml"
     path = resumed if args.resume and resumed.exists() else args.config
+    if path == resumed:
+        print(f"train: resuming under {resumed}", file=sys.stderr)
     try:
         cfg = load_config(path, _overrides(args))
     except (ConfigError, OSError) as exc:
