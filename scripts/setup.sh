@@ -44,6 +44,9 @@ BSTAMP=ros2_ws/install/.doggo-src-sha256
 if [ ! -f ros2_ws/install/setup.bash ] || [ "$(cat "$BSTAMP" 2>/dev/null)" != "$SRC_SHA" ]; then
   log "colcon build (sources changed)"
   mkdir -p ros2_ws/log
+  # --symlink-install leaves a link in build/ for every source file; one whose file was since
+  # deleted (a removed config) dangles, and setuptools then fails on it: drop those first.
+  [ -d ros2_ws/build ] && find ros2_ws/build -xtype l -delete
   if ! (
     # shellcheck disable=SC1091
     . .venv/bin/activate
