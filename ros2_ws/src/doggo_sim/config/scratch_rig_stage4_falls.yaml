@@ -1,6 +1,7 @@
 # Stage 4 of the bundled file: stage 3's run after 240,000 steps, trained on with
 #   train --config config/scratch_rig_stage4_falls.yaml --init-from RUN3 --run-dir RUN4
-# The bundled file is this run's actor at its last step (total_steps). Changes against stage 3:
+# Stage 5 goes on from this run's checkpoint at its last step (total_steps). Changes against
+# stage 3:
 # - env.slip_weight 2.0 (was 0.5): stage 3's files keep the trunk level but their feet walk
 #   (about 10 cm in 120 s at 200/90 with phi 0.35); charging the slip 4x harder holds them;
 # - env.ramp_episode_fraction 0.7 (was 0.4), and ramp episodes do not charge the slip: with the

@@ -2,14 +2,15 @@
 #   train --config config/scratch_rig_stage5_still.yaml --init-from RUN4 --run-dir RUN5
 # The bundled file is this run's actor at its last step (total_steps). Changes against stage 4:
 # - sac.learning_rate 1e-4 (was 3e-4): stage 4 at 3e-4 falls apart after 315,000 steps; at
-#   1e-4 the eta_PF at 100/90 stays at 92.2-94.3 % over these 25,000 steps;
+#   1e-4 the eta_PF at 100/90 stays at 92.0-94.3 % over these 20,000 steps (it drifts down
+#   after 355,000: 90.2 % at 375,000);
 # - env.slip_weight 3.0 (was 2.0) and env.ramp_slip_weight 1.0 (was 0: ramp episodes were not
 #   charged for slip): stage 4's file walks its feet 5.5-7.0 cm in 120 s at 200/120 (delays
-#   1-3) and 50/90 (delay 3); the creep also brings its fall off the 1 deg/s ramp forward.
-#   Slip 3.0 alone, or 3.0 on the ramps too, gave files whose feet still walked past 5 cm
-#   (docs/experiments.md, "Stage 5: a lower learning rate and the slip on ramps").
+#   1-3) and 50/90 (delay 3), and creeps downhill on the 1 deg/s ramp before it slides off.
+#   Lr 1e-4 with slip 2.0, or with slip 3.0 and 3.0 on the ramps too, gave files whose feet
+#   walked further (docs/experiments.md, "Stage 5: a lower learning rate, the slip on ramps").
 seed: 0
-total_steps: 340000
+total_steps: 335000
 env:
   delta_deg_s: 100.0
   epsilon_deg: 90.0

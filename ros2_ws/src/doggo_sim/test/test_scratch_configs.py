@@ -90,10 +90,20 @@ STAGE2 = {
             "scratch_rig_stage4_falls.yaml",
             STAGE2 | {"env.ramp_episode_fraction", "env.fall_penalty"},
         ),
+        (
+            "scratch_rig_stage5_still.yaml",
+            STAGE2
+            | {
+                "env.ramp_episode_fraction",
+                "env.fall_penalty",
+                "env.ramp_slip_weight",
+                "sac.learning_rate",
+            },
+        ),
     ],
 )
 def test_later_stages_change_only_what_they_say_and_stay_without_a_teacher(name, changed):
-    """The bundled file's stages 2-4 go on from scratch_rig.yaml's run (--init-from):
+    """The bundled file's stages 2-5 go on from scratch_rig.yaml's run (--init-from):
     still no demonstrations and no cloning, and only their documented settings differ."""
     base = load_config(CONFIG_DIR / "scratch_rig.yaml")
     stage = load_config(CONFIG_DIR / name)
@@ -108,9 +118,12 @@ def test_the_stages_chain_in_steps_and_raise_what_they_say():
         "scratch_rig_stage2_feet.yaml",
         "scratch_rig_stage3_ramps.yaml",
         "scratch_rig_stage4_falls.yaml",
+        "scratch_rig_stage5_still.yaml",
     ]
     stages = [load_config(CONFIG_DIR / n) for n in names]
-    assert [s.total_steps for s in stages] == [125_000, 240_000, 315_000]
-    assert [s.env.slip_weight for s in stages] == [0.5, 0.5, 2.0]
-    assert [s.env.ramp_episode_fraction for s in stages] == [0.0, 0.4, 0.7]
-    assert [s.env.fall_penalty for s in stages] == [0.0, 0.0, 30.0]
+    assert [s.total_steps for s in stages] == [125_000, 240_000, 315_000, 335_000]
+    assert [s.env.slip_weight for s in stages] == [0.5, 0.5, 2.0, 3.0]
+    assert [s.env.ramp_slip_weight for s in stages] == [0.0, 0.0, 0.0, 1.0]
+    assert [s.env.ramp_episode_fraction for s in stages] == [0.0, 0.4, 0.7, 0.7]
+    assert [s.env.fall_penalty for s in stages] == [0.0, 0.0, 30.0, 30.0]
+    assert [s.sac.learning_rate for s in stages] == [3e-4, 3e-4, 3e-4, 1e-4]
