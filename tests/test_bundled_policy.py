@@ -105,7 +105,7 @@ def test_stays_level_and_on_the_spot_for_two_minutes(delta):
 def test_holds_on_the_ramps_about_as_long_as_level(rate, margin_deg):
     """The ramps of Figs. 11-12: both controllers end where the feet slide away (LEVEL at
     40.9 / 42.7 deg of bench tilt); a file that tips itself over earlier, as an earlier file
-    did at 35.6 / 38.9 deg, fails.  The margins are 0.5 deg at 1 deg/s (the file: 0.41 deg
+    did at 35.6 / 38.9 deg, fails.  The margins are 0.5 deg at 1 deg/s (the file: 0.36 deg
     before LEVEL) and 0.05 deg at 5 deg/s (the file: level with it)."""
     from doggo_sim.experiments.evaluate import run_specs
     from doggo_sim.experiments.report.plan import plan
@@ -117,7 +117,7 @@ def test_holds_on_the_ramps_about_as_long_as_level(rate, margin_deg):
     assert level.fell, "LEVEL no longer falls off the ramp: the check needs a new reference"
     eg_at = eg.bench_tilt_at_fall_deg if eg.fell else 90.0
     assert eg_at >= level.bench_tilt_at_fall_deg - margin_deg, (eg_at, level.bench_tilt_at_fall_deg)
-    # Issue 15's bar: the tilt stays within 2 deg to 20 deg of bench tilt (the file: 20.8 /
-    # 20.3 deg; the file of contract 1.0.0, phi 0.35 rad: 14.7-15.0 deg).
+    # Issue 15's bar: the tilt stays within 2 deg to 20 deg of bench tilt (the file: 21.2 /
+    # 20.8 deg; the file of contract 1.0.0, phi 0.35 rad: 14.7-15.0 deg).
     past_2deg = bench_tilt_when_robot_exceeds(eg.series, 2.0)
     assert past_2deg is None or past_2deg >= 20.0, past_2deg

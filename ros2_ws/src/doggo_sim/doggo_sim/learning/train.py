@@ -157,8 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     wrong type) exits with status 2 and names it."""
     args = _parser().parse_args(argv)
     resumed = args.run_dir / "config.yaml"
-    path = resumed if args.resume and resumed.exists() else args.config
-    if path == resumed:
+    resuming = args.resume and resumed.exists()
+    path = resumed if resuming else args.config
+    if resuming:
         print(f"train: resuming under {resumed}", file=sys.stderr)
     try:
         cfg = load_config(path, _overrides(args))
