@@ -434,3 +434,34 @@ def test_rgb_render():
         assert img.shape == (240, 320, 3) and img.std() > 1
     finally:
         env.close()
+
+
+def test_ramp_episodes_hold_at_a_drawn_limit():
+    """``ramp_episode_limit_deg``: the bench stops at a tilt drawn from the range and holds it."""
+    ramps = DisturbanceConfig(
+        ramp_episode_fraction=1.0,
+        ramp_episode_rate_deg_s=(5.0, 5.0),
+        ramp_episode_limit_deg=(6.0, 8.0),
+    )
+    env = DoggoBalanceEnv(ramps, noise=QUIET, episode=EpisodeConfig(seconds=2.5))
+    try:
+        limits = set()
+        for seed in (0, 1):
+            _, info = env.reset(seed=seed)
+            limit = info["ramp_limit_deg"]
+            assert 6.0 <= limit <= 8.0
+            limits.add(limit)
+            tilts = []
+            for _ in range(250):
+                *_, term, trunc, info = env.step(np.zeros(contract.ACTION_SIZE))
+                tilts.append(math.degrees(info["tilt_bench_rad"]))
+                if term or trunc:
+                    break
+            # 5 deg/s reaches the limit by 1.6 s; the last 0.8 s hold it.
+            assert max(tilts) == pytest.approx(limit, abs=0.2)
+            assert tilts[-1] == pytest.approx(limit, abs=0.2)
+        assert len(limits) == 2
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="ramp_episode_limit_deg"):
+        DisturbanceConfig(ramp_episode_limit_deg=(40.0, 30.0))

@@ -105,6 +105,7 @@ class DoggoBalanceEnv(gym.Env):
         DisturbanceProfile(self.profile_cfg)  # validates every setting now, not at reset
         self._ramp_fraction = dist.ramp_episode_fraction
         self._ramp_rates = dist.ramp_episode_rate_deg_s
+        self._ramp_limits = dist.ramp_episode_limit_deg
         self._ramp_episode = False
         self.reward = reward or RewardConfig()
         self.noise = noise or NoiseConfig()
@@ -273,6 +274,7 @@ class DoggoBalanceEnv(gym.Env):
         }
         if self._ramp_episode:
             self._episode_disturbance["ramp_rate_deg_s"] = cfg.ramp_rate_deg_s
+            self._episode_disturbance["ramp_limit_deg"] = cfg.ramp_limit_deg
         self._draw_episode_parameters()
         # Settle on the platform held at the profile's t = 0 pose, then start its clock.
         self.world.reset(DisturbanceProfile(cfg), frozen=True)
@@ -304,8 +306,11 @@ class DoggoBalanceEnv(gym.Env):
             return cfg
         self._ramp_episode = True
         lo, hi = self._ramp_rates
-        return replace(cfg, mode="ramp", ramp_rate_deg_s=float(self._rng.uniform(lo, hi)),
-                       ramp_axis_deg=float(self._rng.uniform(0.0, 180.0)))  # fmt: skip
+        cfg = replace(cfg, mode="ramp", ramp_rate_deg_s=float(self._rng.uniform(lo, hi)),
+                      ramp_axis_deg=float(self._rng.uniform(0.0, 180.0)))  # fmt: skip
+        if self._ramp_limits is not None:  # drawn last: configs without it keep their episodes
+            cfg = replace(cfg, ramp_limit_deg=float(self._rng.uniform(*self._ramp_limits)))
+        return cfg
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply one action for one control period."""

@@ -55,6 +55,10 @@ class DisturbanceConfig:
     #: ``RewardConfig.ramp_slip_weight``.
     ramp_episode_fraction: float = 0.0
     ramp_episode_rate_deg_s: tuple[float, float] = (2.0, 5.0)
+    #: Training only: the tilt a ramp episode stops at and holds [deg], drawn uniformly from
+    #: this range (``None``: ``ramp_limit_deg``, and no draw), so that the policy also stands
+    #: on a steep platform near the feet's friction angle instead of only passing through it.
+    ramp_episode_limit_deg: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -66,6 +70,12 @@ class DisturbanceConfig:
         lo, hi = self.ramp_episode_rate_deg_s
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
             raise ValueError(f"ramp_episode_rate_deg_s must be 0 < low <= high, got {(lo, hi)}")
+        if self.ramp_episode_limit_deg is not None:
+            lo, hi = self.ramp_episode_limit_deg
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi < 80):
+                raise ValueError(
+                    f"ramp_episode_limit_deg must be 0 <= low <= high < 80, got {(lo, hi)}"
+                )
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,8 @@ class EnvSettings:
     #: Share of training episodes that are a ramp (``DisturbanceConfig.ramp_episode_fraction``).
     ramp_episode_fraction: float = 0.0
     ramp_episode_rate_deg_s: tuple[float, float] = (2.0, 5.0)
+    #: The tilt ramp episodes hold at (``DisturbanceConfig.ramp_episode_limit_deg``).
+    ramp_episode_limit_deg: tuple[float, float] | None = None
 
     def disturbance_config(
         self, condition: tuple[float, float] | None = None
@@ -65,6 +67,9 @@ class EnvSettings:
             self.disturbance_config(),
             ramp_episode_fraction=self.ramp_episode_fraction,
             ramp_episode_rate_deg_s=tuple(self.ramp_episode_rate_deg_s),
+            ramp_episode_limit_deg=None
+            if self.ramp_episode_limit_deg is None
+            else tuple(self.ramp_episode_limit_deg),
         )
 
     def reward_config(self) -> env_config.RewardConfig:
