@@ -17,7 +17,7 @@ from doggo_policy.policy_file import PolicyFileError, load_policy
 from doggo_sim.learning.export import actor_from_sac
 from doggo_sim.learning.sac_model import PrivilegedObservation
 from doggo_sim.learning.selection import EVAL_CSV_COLUMNS, best_eta_in_csv, evaluate_eta
-from doggo_sim.learning.train import main
+from doggo_sim.learning.train import main, settings_not_applied
 from doggo_sim.learning.train_config import DEFAULT_CONFIG_PATH, TrainConfig, load_config
 from doggo_sim.learning.typed_config import ConfigError
 
@@ -454,3 +454,17 @@ def test_evaluation_latency_is_applied(tmp_path):
     assert all(not np.array_equal(a, b) for a, b in itertools.pairwise(fresh))
     assert all(np.array_equal(late[0], x) for x in late[1:4])
     assert not np.array_equal(late[3], late[4])
+
+
+def test_init_from_names_the_settings_the_checkpoint_keeps(tmp_path):
+    """A stage's ``sac.ent_coef`` or ``buffer_size`` that differs from the source run's is
+    not applied (the checkpoint's carry on): the trainer says so instead of ignoring it."""
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump({"sac": {"ent_coef": "auto"}}))
+    same = load_config(None, {"sac": {"ent_coef": "auto"}})
+    assert settings_not_applied(tmp_path, same) == []
+    fixed = load_config(None, {"sac": {"ent_coef": 0.002, "buffer_size": 1000}})
+    notices = settings_not_applied(tmp_path, fixed)
+    assert len(notices) == 2
+    assert notices[1].startswith("sac.ent_coef 0.002 is not applied: the checkpoint's carries on")
+    assert "'auto'" in notices[1]
+    assert notices[0].startswith("sac.buffer_size 1000 is not applied")

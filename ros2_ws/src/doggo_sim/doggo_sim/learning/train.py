@@ -107,6 +107,19 @@ def init_from(source: Path, run_dir: Path, fall_penalty: float = 0.0) -> None:
         print(f"init-from: {falls} falls in the buffer re-rewarded by {-change:+g}")
 
 
+def settings_not_applied(source: Path, cfg: TrainConfig) -> list[str]:
+    """The ``sac`` settings of ``cfg`` that a stage started from ``source``'s checkpoint does
+    not take (:attr:`~.train_config.SacSettings.CHECKPOINT_KEEPS`) where they differ from the
+    source run's, one message each."""
+    old = load_config(source / "config.yaml").sac
+    return [
+        f"sac.{name} {getattr(cfg.sac, name)!r} is not applied: the checkpoint's carries on "
+        f"({getattr(old, name)!r} in {source / 'config.yaml'})"
+        for name in cfg.sac.CHECKPOINT_KEEPS
+        if getattr(cfg.sac, name) != getattr(old, name)
+    ]
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="train", description=__doc__.split("\n\n")[0])
     ap.add_argument(
@@ -169,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.init_from is not None:
         try:
             init_from(args.init_from, args.run_dir, cfg.env.fall_penalty)
+            for notice in settings_not_applied(args.init_from, cfg):
+                print(f"train: notice: {notice}", file=sys.stderr)
         except (OSError, ValueError, ConfigError) as exc:
             print(f"train: error: {exc}", file=sys.stderr)
             return 2

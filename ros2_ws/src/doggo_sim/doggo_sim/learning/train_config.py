@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import yaml
 
@@ -141,12 +141,15 @@ class SacSettings:
             "target_entropy": self.target_entropy,
         }
 
+    #: The settings a loaded model keeps from its checkpoint, not from the config: the replay
+    #: buffer's size and the entropy coefficient (the buffer and the optimised coefficient).
+    CHECKPOINT_KEEPS: ClassVar[tuple[str, ...]] = ("buffer_size", "ent_coef")
+
     def stage_kwargs(self) -> dict[str, Any]:
         """The settings a loaded model takes from the config (``--resume`` / ``--init-from``):
-        all of :meth:`sb3_kwargs` but the replay buffer's size and the entropy coefficient,
-        which the checkpoint's buffer and optimised coefficient carry."""
+        all of :meth:`sb3_kwargs` but :attr:`CHECKPOINT_KEEPS`."""
         kwargs = self.sb3_kwargs()
-        for kept in ("buffer_size", "ent_coef"):
+        for kept in self.CHECKPOINT_KEEPS:
             del kwargs[kept]
         return kwargs
 
