@@ -103,6 +103,8 @@ class DoggoBalanceEnv(gym.Env):
             stroke_limit_m=self.sim_cfg.bench.stroke_limit_m,
         )
         DisturbanceProfile(self.profile_cfg)  # validates every setting now, not at reset
+        for limit in dist.ramp_episode_limit_deg or ():  # and the ramp limits it may draw
+            DisturbanceProfile(replace(self.profile_cfg, ramp_limit_deg=limit))
         self._ramp_fraction = dist.ramp_episode_fraction
         self._ramp_rates = dist.ramp_episode_rate_deg_s
         self._ramp_limits = dist.ramp_episode_limit_deg

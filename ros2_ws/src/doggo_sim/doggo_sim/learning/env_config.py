@@ -70,12 +70,10 @@ class DisturbanceConfig:
         lo, hi = self.ramp_episode_rate_deg_s
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
             raise ValueError(f"ramp_episode_rate_deg_s must be 0 < low <= high, got {(lo, hi)}")
-        if self.ramp_episode_limit_deg is not None:
+        if self.ramp_episode_limit_deg is not None:  # the bounds: the profile's own check
             lo, hi = self.ramp_episode_limit_deg
-            if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi < 80):
-                raise ValueError(
-                    f"ramp_episode_limit_deg must be 0 <= low <= high < 80, got {(lo, hi)}"
-                )
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise ValueError(f"ramp_episode_limit_deg must be low <= high, got {(lo, hi)}")
 
 
 @dataclass(frozen=True)
