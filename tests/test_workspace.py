@@ -97,6 +97,7 @@ OFFLINE_TOOLS = [
     ("doggo_hw", "odrive_setup", "--serial"),
     ("doggo_sim", "emulated_rig", "offline launcher"),
     ("doggo_sim", "train_posture_q", "--episodes"),
+    ("doggo_sim", "distill", "--steep-deg"),
     ("bench_driver", "gen_firmware_header", "--check"),
 ]
 

@@ -28,6 +28,7 @@ setup(
             "sim_node = doggo_sim.node.sim_node:main",
             "evaluate = doggo_sim.experiments.evaluate:main",
             "train = doggo_sim.learning.train:main",
+            "distill = doggo_sim.learning.distill:main",
             "emulated_rig = doggo_sim.emulation.rig:main",
             "report = doggo_sim.experiments.report:main",
             "rig_table4 = doggo_sim.experiments.rig_table4:main",
