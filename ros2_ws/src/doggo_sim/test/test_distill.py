@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -82,6 +83,10 @@ def test_a_short_stage_moves_the_steep_states_to_their_labels_and_keeps_the_rest
     load_policy(out)  # a valid policy file: the contract checks pass
     record = read_metadata(out)["provenance"]["distilled"]
     assert record["source"] == bundled_policy_path().name
+    assert record["source_sha256"] == hashlib.sha256(bundled_policy_path().read_bytes()).hexdigest()
+    source_stages = read_metadata(source)["provenance"]["stages"]  # the bundled file's
+    stages = read_metadata(out)["provenance"]["stages"]
+    assert stages == [*source_stages, {"stage": len(source_stages) + 1, "tool": "distill"}]
     assert record["settings"]["updates"] == 300 and len(record["losses"]) == 1
 
     table = torch.as_tensor(collect_episode(source, "ramp", 0, s))  # round 0's ramp episode

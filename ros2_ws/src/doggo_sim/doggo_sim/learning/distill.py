@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import hashlib
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -214,6 +215,7 @@ def _save(
     prov = dict(meta.get("provenance") or {})
     prov["distilled"] = {
         "source": Path(source).name,
+        "source_sha256": hashlib.sha256(Path(source).read_bytes()).hexdigest(),
         "settings": asdict(s),
         "losses": [round(x, 6) for x in losses],
         "states": states,
@@ -221,6 +223,8 @@ def _save(
         "versions": versions(),
         "by": "doggo_sim.learning.distill",
     }
+    if isinstance(prov.get("stages"), list):  # a staged file's record gains this stage
+        prov["stages"] = [*prov["stages"], {"stage": len(prov["stages"]) + 1, "tool": "distill"}]
     save_policy(actor, path, meta.get("training_config"), prov)
     return prov["distilled"]
 
