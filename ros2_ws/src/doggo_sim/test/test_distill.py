@@ -61,6 +61,9 @@ def test_labels_follow_level_only_on_steep_ramps_and_push_its_saturated_joints_t
         {"anchor_clip": 0.0},
         {"latency_steps": (2, 1)},
         {"latency_steps": (0, 8)},
+        {"delta_deg_s": (100.0, 50.0)},
+        {"epsilon_deg": (0.0, 90.0)},
+        {"random_episodes": -1},
     ],
 )
 def test_settings_out_of_range_are_refused(bad):

@@ -7,8 +7,9 @@ SAC's actor does not: the entropy bonus charges a tanh head for saturating, the 
 0.1 m (docs/experiments.md). So it keeps its commands a little off the bounds and lets go as it
 slides, and falls 0.1-0.4 deg of bench tilt before LEVEL.
 
-This stage is DAgger with a labelling rule. The file acts (on ramps drawn as in training and on
-the 18 sine conditions, at a random delay of 0-3 periods) and every state is labelled:
+This stage is DAgger with a labelling rule. The file acts (on ramps drawn as in training, on sine
+benches over the paper's and the real robot's conditions and on the random bench, at a random
+delay of 0-3 periods) and every state is labelled:
 
 - on a ramp, with the bench at ``steep_deg`` or more: LEVEL's command (its gains for the
   episode's delay, run in the shadow of the same observations), where LEVEL holds a joint within
@@ -36,7 +37,6 @@ import torch
 from doggo_policy import contract
 from doggo_policy.policy_file import DeterministicActor, load_policy, read_metadata, save_policy
 from doggo_sim.experiments.baselines import LevelController, level_gains_for
-from doggo_sim.experiments.conditions import PAPER_CONDITIONS
 from doggo_sim.learning.env import DoggoBalanceEnv
 from doggo_sim.learning.env_config import (
     MAX_LATENCY_STEPS,
@@ -58,7 +58,12 @@ class DistillSettings:
 
     rounds: int = 3
     ramp_episodes: int = 8  #: per round, rate and axis drawn as in training
-    sine_episodes: int = 24  #: per round, one of the 18 paper conditions each
+    #: Per round, a sine bench at a delta / epsilon drawn uniformly from these ranges (the 18
+    #: paper conditions, the real robot's 18-36 deg/s at 177-179 deg, and between).
+    sine_episodes: int = 24
+    delta_deg_s: tuple[float, float] = (15.0, 200.0)
+    epsilon_deg: tuple[float, float] = (30.0, 180.0)
+    random_episodes: int = 4  #: per round, the random bench (Table 5)
     updates: int = 4000  #: gradient steps per round
     steep_deg: float = 30.0  #: bench tilt from which a ramp state gets LEVEL's label
     saturated: float = 0.95  #: |LEVEL's action| from which its label is the bound
@@ -78,30 +83,36 @@ class DistillSettings:
     def __post_init__(self) -> None:
         if min(self.rounds, self.updates, self.batch_size) <= 0:
             raise ValueError("rounds, updates and batch_size must be > 0")
-        if min(self.ramp_episodes, self.sine_episodes) < 0:
-            raise ValueError("ramp_episodes and sine_episodes must be >= 0")
+        if min(self.ramp_episodes, self.sine_episodes, self.random_episodes) < 0:
+            raise ValueError("the episode counts must be >= 0")
         if not (0.0 < self.saturated < 1.0 and 0.0 < self.bound < 1.0):
             raise ValueError("saturated and bound must be in (0, 1)")
         lo, hi = self.latency_steps
         if not 0 <= lo <= hi <= MAX_LATENCY_STEPS:
             raise ValueError(f"latency_steps must be 0 <= low <= high <= {MAX_LATENCY_STEPS}")
+        for name in ("delta_deg_s", "epsilon_deg", "ramp_rate_deg_s"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
+                raise ValueError(f"{name} must be 0 < low <= high, got {(lo, hi)}")
         if not self.anchor_clip > 0.0:
             raise ValueError("anchor_clip must be > 0")
 
 
 def _episode_env(kind: str, rng: np.random.Generator, s: DistillSettings) -> DoggoBalanceEnv:
-    """A ramp episode (rate and axis drawn by the env) or one paper condition, at a random
-    delay."""
+    """A ramp episode (rate and axis drawn by the env), a sine bench or the random bench, at a
+    random delay."""
     latency = int(rng.integers(s.latency_steps[0], s.latency_steps[1] + 1))
     if kind == "ramp":
         dist = DisturbanceConfig(
             ramp_episode_fraction=1.0, ramp_episode_rate_deg_s=s.ramp_rate_deg_s
         )
         seconds = s.ramp_seconds
-    else:
-        d, e = PAPER_CONDITIONS[int(rng.integers(len(PAPER_CONDITIONS)))]
-        dist = DisturbanceConfig(delta_deg_s=d, epsilon_deg=e)
+    elif kind == "sine":
+        d, e = rng.uniform(*s.delta_deg_s), rng.uniform(*s.epsilon_deg)
+        dist = DisturbanceConfig(delta_deg_s=float(d), epsilon_deg=float(e))
         seconds = s.sine_seconds
+    else:
+        dist, seconds = DisturbanceConfig(mode="random"), s.sine_seconds
     return DoggoBalanceEnv(
         dist, noise=NoiseConfig(latency_steps=latency), episode=EpisodeConfig(seconds=seconds)
     )
@@ -174,6 +185,7 @@ def _collect_round(policy: str, rnd: int, s: DistillSettings, workers: int) -> l
     base = s.seed * 100_000 + 1000 * rnd
     jobs = [(policy, "ramp", base + i, s) for i in range(s.ramp_episodes)]
     jobs += [(policy, "sine", base + 500 + i, s) for i in range(s.sine_episodes)]
+    jobs += [(policy, "random", base + 800 + i, s) for i in range(s.random_episodes)]
     if workers <= 1:
         return [collect_episode(*job) for job in jobs]
     with ProcessPoolExecutor(workers) as ex:
