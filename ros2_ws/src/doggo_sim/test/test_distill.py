@@ -107,4 +107,4 @@ def test_a_short_stage_moves_the_steep_states_to_their_labels_and_keeps_the_rest
             - torch.tanh(pre_tanh(before, table[:, :N_OBS]))
         ).abs()
     assert err[1][steep].mean() < 0.5 * err[0][steep].mean()
-    assert moved[~steep].mean() < 0.25 * moved[steep].mean()
+    assert moved[~steep].mean() < 0.02  # the rest within 1 % of the command range, on average
