@@ -178,7 +178,7 @@ def fit(
         loss.backward()
         opt.step()
     student.eval()
-    return float(loss)
+    return float(loss.detach())
 
 
 def _collect_round(policy: str, rnd: int, s: DistillSettings, workers: int) -> list[np.ndarray]:
