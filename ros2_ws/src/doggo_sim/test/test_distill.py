@@ -10,7 +10,13 @@ import pytest
 import torch
 
 from doggo_policy import contract
-from doggo_policy.policy_file import bundled_policy_path, load_policy, read_metadata
+from doggo_policy.policy_file import (
+    DeterministicActor,
+    bundled_policy_path,
+    load_policy,
+    read_metadata,
+    save_policy,
+)
 from doggo_sim.learning import distill
 from doggo_sim.learning.distill import (
     DistillSettings,
@@ -108,3 +114,10 @@ def test_a_short_stage_moves_the_steep_states_to_their_labels_and_keeps_the_rest
         ).abs()
     assert err[1][steep].mean() < 0.5 * err[0][steep].mean()
     assert moved[~steep].mean() < 0.02  # the rest within 1 % of the command range, on average
+
+
+def test_an_actor_with_a_clipped_mean_is_refused(tmp_path):
+    path = tmp_path / "clipped.pt"
+    save_policy(DeterministicActor(mean_clip=2.0), path)
+    with pytest.raises(ValueError, match="mean clip"):
+        load_actor(str(path))

@@ -193,9 +193,12 @@ def _collect_round(policy: str, rnd: int, s: DistillSettings, workers: int) -> l
 
 
 def load_actor(path: str) -> DeterministicActor:
-    """A policy file's actor as a trainable :class:`DeterministicActor`."""
+    """A policy file's actor as a trainable :class:`DeterministicActor`; one whose mean is
+    clipped before the tanh (gSDE) is refused, since its bounds could not be reached."""
     module = load_policy(path).module
-    actor = DeterministicActor(mean_clip=float(getattr(module, "mean_clip", 0.0)))
+    if float(getattr(module, "mean_clip", 0.0)) > 0.0:
+        raise ValueError(f"{path}: distill needs an actor without a mean clip (gSDE)")
+    actor = DeterministicActor()
     actor.load_state_dict(module.state_dict())
     return actor.eval()
 
