@@ -69,9 +69,12 @@ class DeterministicActor(nn.Module):
         self.register_buffer("lower", torch.tensor(contract.JOINT_LOWER_RAD, dtype=torch.float32))
         self.register_buffer("upper", torch.tensor(contract.JOINT_UPPER_RAD, dtype=torch.float32))
 
+    def gaussian_mean(self, obs: torch.Tensor) -> torch.Tensor:
+        """The Gaussian head's mean, before the clip and the tanh."""
+        return self.mu(self.latent((obs - self.obs_offset) / self.obs_scale))
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x = (obs - self.obs_offset) / self.obs_scale
-        mean = self.mu(self.latent(x))
+        mean = self.gaussian_mean(obs)
         if self.mean_clip > 0.0:
             mean = torch.clamp(mean, -self.mean_clip, self.mean_clip)
         action = torch.tanh(mean)

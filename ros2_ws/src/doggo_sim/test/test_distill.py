@@ -23,7 +23,6 @@ from doggo_sim.learning.distill import (
     collect_episode,
     labels,
     load_actor,
-    pre_tanh,
 )
 
 N_OBS = contract.OBSERVATION_SIZE
@@ -52,7 +51,7 @@ def test_labels_follow_level_only_on_steep_ramps_and_push_its_saturated_joints_t
     b = math.atanh(s.bound)
     want = [b, -b, math.atanh(0.5), math.atanh(-0.2), 0.0, math.atanh(0.94), -b, b]
     np.testing.assert_allclose(got[0].numpy(), want, rtol=1e-4)  # float32 atanh
-    own = torch.clamp(pre_tanh(anchor, rows[1:, :N_OBS]), -s.anchor_clip, s.anchor_clip)
+    own = torch.clamp(anchor.gaussian_mean(rows[1:, :N_OBS]), -s.anchor_clip, s.anchor_clip)
     np.testing.assert_allclose(got[1:].detach().numpy(), own.detach().numpy(), rtol=1e-6)
 
 
@@ -105,12 +104,12 @@ def test_a_short_stage_moves_the_steep_states_to_their_labels_and_keeps_the_rest
     assert 50 < int(steep.sum()) < len(table)
     with torch.no_grad():
         err = [
-            torch.mean((pre_tanh(a, table[:, :N_OBS]) - target) ** 2, dim=1)
+            torch.mean((a.gaussian_mean(table[:, :N_OBS]) - target) ** 2, dim=1)
             for a in (before, after)
         ]
         moved = (
-            torch.tanh(pre_tanh(after, table[:, :N_OBS]))
-            - torch.tanh(pre_tanh(before, table[:, :N_OBS]))
+            torch.tanh(after.gaussian_mean(table[:, :N_OBS]))
+            - torch.tanh(before.gaussian_mean(table[:, :N_OBS]))
         ).abs()
     assert err[1][steep].mean() < 0.5 * err[0][steep].mean()
     assert moved[~steep].mean() < 0.02  # the rest within 1 % of the command range, on average

@@ -45,6 +45,7 @@ from doggo_sim.learning.env_config import (
     NoiseConfig,
 )
 from doggo_sim.learning.provenance import git_commit, versions
+from doggo_sim.learning.rollout import run_episode, torch_controller
 
 #: Columns of one collected state: observation (28), LEVEL's action (8), bench tilt [deg], ramp.
 _OBS = slice(0, contract.OBSERVATION_SIZE)
@@ -121,33 +122,22 @@ def _episode_env(kind: str, rng: np.random.Generator, s: DistillSettings) -> Dog
 def collect_episode(policy: str, kind: str, seed: int, s: DistillSettings) -> np.ndarray:
     """One episode with ``policy`` acting: a row per state (see ``_OBS`` ... ``_RAMP``)."""
     torch.set_num_threads(1)
-    actor = load_policy(policy).module
-    rng = np.random.default_rng(seed)
-    env = _episode_env(kind, rng, s)
+    act = torch_controller(load_policy(policy).module)
+    env = _episode_env(kind, np.random.default_rng(seed), s)
     level = LevelController(level_gains_for(env.noise.latency_steps))
-    obs, _ = env.reset(seed=seed)
     rows = []
-    while True:
-        with torch.inference_mode():
-            targets = actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
-        rows.append(
-            np.r_[
-                obs,
-                contract.targets_to_actions(level(obs)),
-                math.degrees(env.world.tilt_bench()),
-                float(kind == "ramp"),
-            ]
-        )
-        obs, _, terminated, truncated, _ = env.step(contract.targets_to_actions(targets))
-        if terminated or truncated:
-            break
-    env.close()
+
+    def labelled(obs: np.ndarray) -> np.ndarray:
+        tilt_deg = math.degrees(env.world.tilt_bench())
+        label = contract.targets_to_actions(level(obs))
+        rows.append(np.r_[obs, label, tilt_deg, float(kind == "ramp")])
+        return act(obs)
+
+    try:
+        run_episode(env, labelled, seed)
+    finally:
+        env.close()
     return np.asarray(rows, dtype=np.float32)
-
-
-def pre_tanh(actor: DeterministicActor, obs: torch.Tensor) -> torch.Tensor:
-    """The actor's Gaussian mean before the tanh, for contract-unit observations."""
-    return actor.mu(actor.latent((obs - actor.obs_offset) / actor.obs_scale))
 
 
 def labels(anchor: DeterministicActor, data: torch.Tensor, s: DistillSettings) -> torch.Tensor:
@@ -156,7 +146,7 @@ def labels(anchor: DeterministicActor, data: torch.Tensor, s: DistillSettings) -
     level = torch.where(level.abs() >= s.saturated, torch.sign(level), level)
     level = torch.atanh(torch.clamp(level, -s.bound, s.bound))
     with torch.no_grad():
-        own = torch.clamp(pre_tanh(anchor, obs), -s.anchor_clip, s.anchor_clip)
+        own = torch.clamp(anchor.gaussian_mean(obs), -s.anchor_clip, s.anchor_clip)
     steep = (data[:, _RAMP] > 0.5) & (data[:, _BENCH] >= s.steep_deg)
     return torch.where(steep[:, None], level, own)
 
@@ -173,7 +163,7 @@ def fit(
     loss = torch.zeros(())
     for _ in range(s.updates):
         idx = torch.randint(0, len(obs), (s.batch_size,))
-        loss = torch.mean((pre_tanh(student, obs[idx]) - target[idx]) ** 2)
+        loss = torch.mean((student.gaussian_mean(obs[idx]) - target[idx]) ** 2)
         opt.zero_grad()
         loss.backward()
         opt.step()
