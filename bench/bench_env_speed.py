@@ -6,6 +6,10 @@ interleaved with the current one, and prints the ratio: this machine's speed var
 per cent from hour to hour, the ratio much less.
 
     . scripts/env.sh && python bench/bench_env_speed.py [--steps 3000] [--repeats 5]
+
+``--engine`` (or ``--engine both``) measures the env on PyBullet and on MuJoCo instead,
+interleaved, and prints both rates side by side with their ratio; ``--engine mujoco`` the
+usual figures on MuJoCo alone.
 """
 
 from __future__ import annotations
@@ -25,11 +29,13 @@ from pathlib import Path
 import numpy as np
 
 
-def doggo_rate(steps: int, physics_substeps: int | None = None) -> float:
+def doggo_rate(steps: int, physics_substeps: int | None = None, engine: str | None = None) -> float:
     from doggo_sim.learning.env import DoggoBalanceEnv
     from doggo_sim.physics.world import SimConfig
 
     cfg = SimConfig() if physics_substeps is None else SimConfig(physics_substeps=physics_substeps)
+    if engine is not None:  # None: a checkout from before the engine seam (--baseline-source)
+        cfg = SimConfig(physics_substeps=cfg.physics_substeps, engine=engine)
     seconds = steps / 100.0 + 1
     try:
         from doggo_sim.learning.env_config import EpisodeConfig
@@ -85,6 +91,23 @@ def baseline_rate(steps: int, source: str) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def engines_side_by_side(steps: int, repeats: int) -> None:
+    """Both engines' env control steps/s, interleaved, and their ratio."""
+    pb, mj = [], []
+    for _ in range(repeats):
+        pb.append(doggo_rate(steps, engine="pybullet"))
+        mj.append(doggo_rate(steps, engine="mujoco"))
+    ratios = [m / p for m, p in zip(mj, pb, strict=True)]
+    print(f"{'engine':<10} {'median steps/s':>15}  runs")
+    for name, rates in (("pybullet", pb), ("mujoco", mj)):
+        runs = ", ".join(f"{r:.0f}" for r in rates)
+        print(f"{name:<10} {statistics.median(rates):15.0f}  {runs}")
+    print(
+        f"mujoco / pybullet, interleaved pairs: median {statistics.median(ratios):.2f}x "
+        f"(pairs: {', '.join(f'{r:.2f}' for r in ratios)})"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3000)
@@ -93,13 +116,23 @@ def main() -> None:
         "--baseline-source",
         help="repository root of another checkout to measure interleaved (git worktree add DIR REV)",
     )
+    ap.add_argument(
+        "--engine",
+        nargs="?",
+        const="both",
+        choices=("both", "pybullet", "mujoco"),
+        help="both (the default of a bare --engine): the two engines side by side",
+    )
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    if args.engine == "both":
+        engines_side_by_side(args.steps, args.repeats)
+        return
     rates, old = [], []
     for _ in range(args.repeats):
-        rates.append(doggo_rate(args.steps))
-        old.append(doggo_rate(args.steps, physics_substeps=3))
+        rates.append(doggo_rate(args.steps, engine=args.engine))
+        old.append(doggo_rate(args.steps, physics_substeps=3, engine=args.engine))
     med = statistics.median(rates)
     print(
         f"DoggoBalance-v0: median {med:.0f} control steps/s on one core "

@@ -9,7 +9,7 @@ The two arms run side by side, one process and one torch thread each, started to
   ``scratch`` (same reward shaping, curriculum, 5 % noise, normalised observations).
 Both are evaluated the same way: one deterministic 10 s episode at 100/90 every
 ``--eval-every`` steps, without delay; an arm stops at its first hit or when ``--budget-s``
-is spent.  ``--warm-start`` then runs ``train.yaml`` (demonstrations of LEVEL, behaviour
+is spent.  ``--warm-start`` then runs ``warm_start_level.yaml`` (demonstrations of LEVEL, behaviour
 cloning, then SAC) alone and reports it on its own line: that figure measures the cloned
 start, not learning from scratch.  Prints the curves and the times; asserts nothing.
 
@@ -164,14 +164,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--budget-s", type=float, default=600.0, help="wall-time budget of each arm")
     ap.add_argument("--eval-every", type=int, default=5000, help="env steps between evaluations")
-    ap.add_argument("--warm-start", action="store_true", help="also time train.yaml, alone")
+    ap.add_argument(
+        "--warm-start", action="store_true", help="also time warm_start_level.yaml, alone"
+    )
     args = ap.parse_args()
     print_table(side_by_side(args.budget_s, args.eval_every), args.budget_s)
     if args.warm_start:
-        hit = first_hit(run_config(CONFIG_DIR / "train.yaml", args.budget_s, args.eval_every))
+        hit = first_hit(
+            run_config(CONFIG_DIR / "warm_start_level.yaml", args.budget_s, args.eval_every)
+        )
         when = f"{hit[0]:.0f} s ({hit[1]} steps, {hit[2]:.1f} %)" if hit else "never"
         print(
-            f"warm start (train.yaml: LEVEL demonstrations + cloning, then SAC; not from "
+            f"warm start (warm_start_level.yaml: LEVEL demonstrations + cloning, then SAC; not from "
             f"scratch), run alone: first eta_PF >= {TARGET} %: {when}"
         )
 

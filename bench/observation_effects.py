@@ -29,7 +29,7 @@ import numpy as np
 from doggo_policy import contract
 from doggo_policy.actuator import ODRIVE
 from doggo_sim import cli
-from doggo_sim.experiments.baselines import LevelController, level_gains_for
+from doggo_sim.control.level import LevelController, level_gains_for
 from doggo_sim.experiments.conditions import NAMED_CONDITIONS, Condition
 from doggo_sim.learning.env import DoggoBalanceEnv
 from doggo_sim.learning.env_config import DisturbanceConfig, EpisodeConfig, NoiseConfig

@@ -32,7 +32,7 @@ from stable_baselines3.common.monitor import Monitor
 from doggo_sim.learning.export import actor_from_sac
 from doggo_sim.learning.sac_model import NormalizedObservation, make_env, new_model
 from doggo_sim.learning.selection import evaluate_eta
-from doggo_sim.learning.train_config import DEFAULT_CONFIG_PATH, load_config
+from doggo_sim.learning.train_config import WARM_START_CONFIG_PATH, load_config
 from doggo_sim.learning.warm_start import add_demonstrations
 
 
@@ -95,7 +95,7 @@ def main() -> None:
         over["sac"] = {"gamma": args.gamma}
     if args.critic_warmup is not None:
         over["demonstrations"] = {"critic_warmup_steps": args.critic_warmup}
-    cfg = load_config(DEFAULT_CONFIG_PATH, over)
+    cfg = load_config(WARM_START_CONFIG_PATH, over)
     torch.set_num_threads(1)
     env = Monitor(NormalizedObservation(make_env(cfg)))
     model = new_model(cfg, env)

@@ -4,7 +4,7 @@ Runs LEVEL at delta = 100 deg/s, epsilon = 90 deg for every (kp, ki) of the grid
 seeds that the report does not use (the report evaluates seed 0; tuning uses 101, 102 by
 default), prints the table of mean tilt and eta_PF (mean over the seeds) and the best pair by
 eta_PF.  Falls count as eta_PF = -inf.  Run once per observation delay (``--latency-steps``
-0-3): the results are ``baselines.LEVEL_GAINS_BY_LATENCY``.
+0-3): the results are ``doggo_sim.control.level.LEVEL_GAINS_BY_LATENCY``.
 
     . scripts/env.sh && python bench/tune_level.py [--duration-s 20] [--latency-steps 2]
 """

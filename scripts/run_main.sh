@@ -2,11 +2,12 @@
 # The main job: the closed loop of the simulation over DDS, as separate ROS 2 processes.
 #
 #   scripts/run_main.sh [--duration-s S] [--delta-deg-s DEG_S] [--epsilon-deg DEG] [--seed N]
-#                       [--policy FILE] [--json FILE] [--keep-logs]
+#                       [--policy FILE] [--json FILE] [--engine pybullet|mujoco] [--keep-logs]
 #
 # (the flags of doggo_sim's offline tools; or the env vars DURATION_S, DELTA_DEG_S, EPSILON_DEG,
-# SEED, POLICY, RESULT_JSON).  Defaults: 30 s of sim time at delta 100 deg/s, epsilon 90 deg,
-# seed 0, the bundled policy.  Runs scripts/setup.sh (idempotent), then starts from the colcon
+# SEED, POLICY, RESULT_JSON, ENGINE).  Defaults: 30 s of sim time at delta 100 deg/s, epsilon 90
+# deg, seed 0, the bundled policy, the PyBullet engine (sim_node's ROS parameter engine; the
+# in-process reference runs use the same engine).  Runs scripts/setup.sh (idempotent), then starts from the colcon
 # install space, exactly as `ros2 run` would (scripts/ros2run PKG EXE), on a private ROS_DOMAIN_ID:
 #   doggo_sim sim_node         lockstep, duration_s of sim time, the bench condition and seed
 #   doggo_policy balance       the bundled policy (or --policy), lockstep, use_sim_time
@@ -29,10 +30,11 @@ EPSILON_DEG=${EPSILON_DEG:-90}
 SEED=${SEED:-0}
 POLICY=${POLICY:-}
 RESULT_JSON=${RESULT_JSON:-}
+ENGINE=${ENGINE:-pybullet}
 KEEP_LOGS=0
 while [ $# -gt 0 ]; do
   case "$1" in
-    --duration-s|--delta-deg-s|--epsilon-deg|--seed|--policy|--json)
+    --duration-s|--delta-deg-s|--epsilon-deg|--seed|--policy|--json|--engine)
       [ $# -ge 2 ] || { echo "run_main: $1 needs a value (see --help)" >&2; exit 2; } ;;&
     --duration-s) DURATION_S=$2; shift 2 ;;
     --delta-deg-s) DELTA_DEG_S=$2; shift 2 ;;
@@ -40,6 +42,7 @@ while [ $# -gt 0 ]; do
     --seed) SEED=$2; shift 2 ;;
     --policy) POLICY=$2; shift 2 ;;
     --json) RESULT_JSON=$2; shift 2 ;;
+    --engine) ENGINE=$2; shift 2 ;;
     --keep-logs) KEEP_LOGS=1; shift ;;
     -h|--help) sed -n '2,/^set -euo/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;
     --duration|--delta|--epsilon)
@@ -53,6 +56,7 @@ for v in "$DURATION_S" "$DELTA_DEG_S" "$EPSILON_DEG"; do
   [[ "$v" =~ ^[0-9]+([.][0-9]+)?$ ]] || die "not a non-negative number: '$v'"
 done
 [[ "$SEED" =~ ^[0-9]+$ ]] || die "seed must be a non-negative integer, got '$SEED'"
+[[ "$ENGINE" =~ ^(pybullet|mujoco)$ ]] || { echo "run_main: unknown --engine '$ENGINE' (pybullet or mujoco)" >&2; exit 2; }
 awk "BEGIN{exit !($DURATION_S > 0)}" || die "--duration-s must be > 0"
 
 scripts/setup.sh
@@ -129,7 +133,7 @@ scripts/ros2run doggo_policy tilt_monitor --ros-args -p summary_json:="$WORK/til
 MONITOR=$!; PIDS+=("$MONITOR")
 scripts/ros2run doggo_sim sim_node --ros-args -p lockstep:=true -p duration_s:="$DURATION_S" \
   -p delta_deg_s:="$DELTA_DEG_S" -p epsilon_deg:="$EPSILON_DEG" -p seed:="$SEED" \
-  -p startup_timeout_s:=60.0 -p 'wait_for_nodes:=[balance,tilt_monitor]' \
+  -p startup_timeout_s:=60.0 -p 'wait_for_nodes:=[balance,tilt_monitor]' -p engine:="$ENGINE" \
   -p summary_json:="$WORK/sim_node.json" > "$WORK/sim_node.log" 2>&1 &
 SIM=$!; PIDS+=("$SIM")
 
@@ -158,13 +162,13 @@ done
 PIDS=()
 grep -h "summary:" "$WORK/sim_node.log" | sed 's/^/  /' >&2 || true
 
-python - "$WORK" "$DELTA_DEG_S" "$EPSILON_DEG" "$SEED" "$DURATION_S" "$POLICY" "$RESULT_JSON" <<'PY'
+python - "$WORK" "$DELTA_DEG_S" "$EPSILON_DEG" "$SEED" "$DURATION_S" "$POLICY" "$RESULT_JSON" "$ENGINE" <<'PY'
 import json, sys
 from pathlib import Path
 
 from doggo_sim.experiments.evaluate import RunSpec, run_one
 
-work, delta, eps, seed, seconds, policy, out = sys.argv[1:8]
+work, delta, eps, seed, seconds, policy, out, engine = sys.argv[1:9]
 delta, eps, seed, seconds = float(delta), float(eps), int(seed), float(seconds)
 sim = json.loads((Path(work) / "sim_node.json").read_text())
 tm_path = Path(work) / "tilt_monitor.json"
@@ -177,12 +181,12 @@ expected = round(seconds * 100)
 if sim["periods"] != expected:
     sys.exit(f"[run_main] ERROR: sim_node ran {sim['periods']} periods, expected {expected}")
 # In this process (a spawn pool cannot re-import a script read from stdin).
-cg = run_one(RunSpec(delta, eps, "CG", seed, seconds))
-eg = run_one(RunSpec(delta, eps, "EG", seed, seconds, policy=policy))
+cg = run_one(RunSpec(delta, eps, "CG", seed, seconds, engine=engine))
+eg = run_one(RunSpec(delta, eps, "EG", seed, seconds, policy=policy, engine=engine))
 robot, bench = tm["mean_tilt_robot_deg"], tm["mean_tilt_bench_deg"]
 eta_cg = 100.0 * (cg.mean_tilt_deg - robot) / cg.mean_tilt_deg if cg.mean_tilt_deg else None
 fmt = lambda v, u: "n/a" if v is None else f"{v:8.3f} {u}"  # noqa: E731
-print(f"condition delta={delta:g} deg/s epsilon={eps:g} deg seed={seed}, {seconds:g} s sim time "
+print(f"condition delta={delta:g} deg/s epsilon={eps:g} deg seed={seed}, {seconds:g} s sim time on {engine} "
       f"({sim['periods']} lockstep periods at {sim['periods_per_s']:.0f}/s, "
       f"{sim['lockstep_timeouts']} timeouts, {sim['falls']} falls)")
 print(f"  mean tilt bench (over DDS)       {fmt(bench, 'deg')}")

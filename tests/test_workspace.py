@@ -47,7 +47,35 @@ def test_package_metadata(pkg):
 def test_hardware_packages_never_import_pybullet():
     for pkg in ("doggo_hw", "bench_driver", "doggo_policy"):
         for path in (SRC / pkg / pkg).rglob("*.py"):
-            assert not re.search(r"^\s*(import|from)\s+pybullet", path.read_text(), re.M), path
+            text = path.read_text()
+            assert not re.search(r"^\s*(import|from)\s+(pybullet|mujoco)\b", text, re.M), path
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module a file imports (at any depth of its code, lazy imports included)."""
+    import ast
+
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+@pytest.mark.parametrize(
+    ("layer", "below"),
+    [("learning", "experiments"), ("control", "learning"), ("control", "experiments")],
+)
+def test_doggo_sim_layers_import_one_way(layer, below):
+    """learning/ and experiments/ both use control/ (LEVEL); learning/ never reaches up into
+    experiments/, and control/ into neither."""
+    pkg = SRC / "doggo_sim" / "doggo_sim"
+    assert (pkg / layer).is_dir()
+    for path in (pkg / layer).rglob("*.py"):
+        bad = {m for m in _imports(path) if m.startswith(f"doggo_sim.{below}")}
+        assert not bad, f"{path.relative_to(pkg)} imports {sorted(bad)}"
 
 
 @pytest.mark.parametrize(
@@ -58,7 +86,7 @@ def test_policy_runtime_needs_no_trainer(name):
     assert path.is_file(), f"{path} missing: update the list of the policy runtime's modules"
     text = path.read_text()
     assert not re.search(
-        r"^\s*(import|from)\s+(stable_baselines3|pybullet|gymnasium)", text, re.M
+        r"^\s*(import|from)\s+(stable_baselines3|pybullet|mujoco|gymnasium)", text, re.M
     ), f"{name} imports the trainer's libraries"
 
 

@@ -5,6 +5,18 @@ Streams setpoints from :class:`profiles.DisturbanceProfile` at ``setpoint_rate_h
 ``/diagnostics`` (link state and counters).  Services ``~/home``, ``~/stop``, ``~/start``.
 With ``emulate:=true`` an in-process pty emulator of the Due (:mod:`due_emulator`) stands in
 for the hardware and ``port`` is ignored.
+
+Interlock (``interlock``, default true; :mod:`bench_driver.interlock`): the bench homes and
+starts (``auto_start``, ``~/home``, ``~/start``) only while every topic of
+``interlock_topics`` (std_msgs/Bool; default ``/odrive_node/ready``, ``/imu_node/ready``,
+``/balance/running``) is true and younger than ``interlock_timeout_s``; ``~/home`` and
+``~/start`` are refused otherwise, naming what is not ready.  When one of them has been
+not ready for ``interlock_grace_s`` while the bench runs (or homes), the node sends STOP and
+the bench stays stopped until ``~/start``.
+
+Rig stop (``/rig/stop``, std_msgs/Bool, ``contract.STOP_TOPIC``, obeyed with or without the
+interlock): true sends STOP at once and refuses ``~/home`` and ``~/start`` until it reads
+false; the bench then stays stopped until ``~/start``.
 """
 
 from __future__ import annotations
@@ -13,6 +25,7 @@ import math
 import threading
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -21,15 +34,21 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
+
+if TYPE_CHECKING:
+    from bench_driver.due_emulator import DueEmulator
 
 from bench_driver import profiles
 from bench_driver import protocol as proto
+from bench_driver.interlock import Interlock
 from bench_driver.link import BenchLink, Telemetry, check_baud
 from doggo_policy import contract
 from doggo_policy.ros_util import (
     CONTROL_QOS,
     ERROR,
+    LATCHED_QOS,
     OK,
     WARN,
     diagnostic_status,
@@ -52,8 +71,17 @@ PROFILE_PARAMS: dict[str, str] = {
     "noise_m": "noise_m",
     "seed": "seed",
 }
+#: The ready topics the bench waits for (``interlock_topics``' default).
+INTERLOCK_TOPICS = [
+    contract.ODRIVE_READY_TOPIC,
+    contract.IMU_READY_TOPIC,
+    contract.RUNNING_TOPIC,
+]
 #: Parameters fixed at start-up (changing them needs a restart).
 READ_ONLY = (
+    "interlock",
+    "interlock_topics",
+    "interlock_timeout_s",
     "port",
     "baud",
     "emulate",
@@ -91,7 +119,7 @@ class SetpointGenerator:
 
     def restart(self, start_pos: Sequence[float]) -> None:
         """The bench (re)entered RUNNING at ``start_pos``: fade in from there at t = 0."""
-        self._start_pos = tuple(start_pos)  # type: ignore[assignment]
+        self._start_pos = tuple(start_pos)  # type: ignore[assignment]  # three strokes
         self._old = None
 
     def change(self, cfg: profiles.ProfileConfig, t: float) -> None:
@@ -106,11 +134,11 @@ class SetpointGenerator:
         if self._old is not None:
             w = smoothstep((t - self._change_t) / fade) if fade > 0 else 1.0
             old = self._old.strokes(t)
-            new = tuple((1 - w) * o + w * n for o, n in zip(old, new, strict=True))  # type: ignore[assignment]
+            new = tuple((1 - w) * o + w * n for o, n in zip(old, new, strict=True))  # type: ignore[assignment]  # still three strokes
             if w >= 1.0:
                 self._old = None
         w0 = smoothstep(t / fade) if fade > 0 else 1.0
-        return tuple(  # type: ignore[return-value]
+        return tuple(  # type: ignore[return-value]  # still three strokes
             (1 - w0) * s + w0 * n for s, n in zip(self._start_pos, new, strict=True)
         )
 
@@ -119,7 +147,7 @@ class BenchNode(Node):
     """rclpy node around :class:`BenchLink`."""
 
     def __init__(self, **kwargs: object) -> None:
-        super().__init__("bench_node", **kwargs)  # type: ignore[arg-type]
+        super().__init__("bench_node", **kwargs)  # type: ignore[arg-type]  # Node's own keyword arguments
         self._declare_parameters()
         try:
             baud, rate = self._read_startup_parameters()
@@ -134,7 +162,7 @@ class BenchNode(Node):
         self._lock = threading.Lock()
         self._profile_t0: float | None = None
 
-        self.emulator = None
+        self.emulator: DueEmulator | None = None
         port = str(gp("port").value)
         if bool(gp("emulate").value):
             port = self._start_emulator()
@@ -145,6 +173,9 @@ class BenchNode(Node):
         self.pub_imu = self.create_publisher(Imu, contract.topic("bench_imu"), CONTROL_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
         self.link = self._make_link(port, baud)
+        self._setup_interlock()
+        self.rig_stopped = False
+        self.create_subscription(Bool, contract.STOP_TOPIC, self._on_rig_stop, CONTROL_QOS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_service(Trigger, "~/home", self._srv("HOME"))
         self.create_service(Trigger, "~/stop", self._srv("STOP"))
@@ -181,6 +212,10 @@ class BenchNode(Node):
         declare("gyro_stddev_rad_s", 0.0017)
         declare("accel_stddev_m_s2", 0.03)
         declare("emulator_homing_s", 0.5)
+        declare("interlock", True, ParameterDescriptor(description="move only when ready"))
+        declare("interlock_topics", list(INTERLOCK_TOPICS))
+        declare("interlock_timeout_s", 2.0)
+        declare("interlock_grace_s", 0.5)
 
     def _read_startup_parameters(self) -> tuple[int, float]:
         """Validate the baud rate, the setpoint rate, the geometry and the profile (sets
@@ -201,11 +236,11 @@ class BenchNode(Node):
         """Start the in-process Due emulator (``emulate:=true``); returns its port."""
         from bench_driver.due_emulator import DueEmulator, KinematicBench
 
-        self.emulator = DueEmulator(
+        self.emulator = emulator = DueEmulator(
             KinematicBench(self.geometry),
             homing_time_s=float(self.get_parameter("emulator_homing_s").value),
         ).start()
-        port = self.emulator.port
+        port = emulator.port
         self.get_logger().info(f"emulate: using the in-process Due emulator at {port}")
         return port
 
@@ -226,6 +261,78 @@ class BenchNode(Node):
         link.want_running = bool(gp("auto_start").value)
         return link
 
+    # ------------------------------------------------------------------ interlock
+    def _setup_interlock(self) -> None:
+        """Subscribe the ready topics; ``auto_start`` waits for them (not yet wanted)."""
+        gp = self.get_parameter
+        self.interlock: Interlock | None = None
+        self._start_pending = False
+        self._blocked_since: float | None = None
+        if not bool(gp("interlock").value):
+            return
+        topics = [str(t) for t in gp("interlock_topics").value]
+        self.interlock = Interlock(topics, float(gp("interlock_timeout_s").value))
+        for topic in topics:
+            self.create_subscription(
+                Bool,
+                topic,
+                lambda m, t=topic: self._on_ready(t, m),  # type: ignore[misc]  # t: per-topic binding
+                LATCHED_QOS,
+            )
+        self._start_pending, self.link.want_running = self.link.want_running, False
+        self.create_timer(0.05, self._check_interlock)
+        self.get_logger().info(f"interlock: the bench moves only while {topics} are true")
+
+    def _on_ready(self, topic: str, msg: Bool) -> None:
+        assert self.interlock is not None
+        self.interlock.update(topic, msg.data, time.monotonic())
+
+    def interlock_reasons(self) -> list[str]:
+        """What keeps the bench from moving (empty: free to move)."""
+        why = [f"{contract.STOP_TOPIC}: true"] if self.rig_stopped else []
+        if self.interlock is not None:
+            why += self.interlock.not_ready(time.monotonic())
+        return why
+
+    def _on_rig_stop(self, msg: Bool) -> None:
+        """The rig's stop: STOP now, nothing starts until released and ``~/start``."""
+        if msg.data and not self.rig_stopped:
+            self.get_logger().error(f"{contract.STOP_TOPIC}: STOP, bench stopped")
+            self._start_pending = False
+            self.link.want_running = False
+            threading.Thread(target=self.link.command, args=("STOP",), daemon=True).start()
+        elif not msg.data and self.rig_stopped:
+            self.get_logger().info(f"{contract.STOP_TOPIC} released: ~/start restarts the bench")
+        self.rig_stopped = bool(msg.data)
+
+    def request_start(self) -> None:
+        """What ``auto_start`` does: start as soon as the interlock allows it."""
+        if self.interlock is None:
+            self.link.want_running = True
+        else:
+            self._start_pending = True
+
+    def _check_interlock(self) -> None:
+        why, now = self.interlock_reasons(), time.monotonic()
+        if not why:
+            self._blocked_since = None
+            if self._start_pending:
+                self._start_pending = False
+                self.link.want_running = True
+                self.get_logger().info("interlock: every rig node ready, starting the bench")
+            return
+        if self._blocked_since is None:
+            self._blocked_since = now
+        if self._start_pending:
+            self.get_logger().info(
+                f"interlock: waiting for {'; '.join(why)}", throttle_duration_sec=2.0
+            )
+        grace = float(self.get_parameter("interlock_grace_s").value)
+        if self.link.want_running and now - self._blocked_since >= grace:
+            self.get_logger().error(f"interlock: STOP, bench stopped ({'; '.join(why)})")
+            self.link.want_running = False
+            threading.Thread(target=self.link.command, args=("STOP",), daemon=True).start()
+
     def _on_link_event(self, message: str) -> None:
         # One call site per severity: rclpy refuses a call site whose severity changes.
         if message.startswith(("lost", "cannot", "protocol", "firmware stroke")):
@@ -244,7 +351,7 @@ class BenchNode(Node):
             if fname == "mode":
                 changes[fname] = str(value)
             elif fname == "seed":
-                changes[fname] = int(value)  # type: ignore[call-overload]
+                changes[fname] = int(value)  # type: ignore[call-overload]  # a parameter value: an int here
             else:
                 if isinstance(value, bool) or not isinstance(value, int | float):
                     raise ValueError(f"{pname} must be a number, got {value!r}")
@@ -333,6 +440,10 @@ class BenchNode(Node):
     # ------------------------------------------------------------------ services
     def _srv(self, name: str):
         def handler(_req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+            why = self.interlock_reasons() if name != "STOP" else []
+            if why:
+                resp.success, resp.message = False, f"{name} refused: interlock: {'; '.join(why)}"
+                return resp
             ok, reason = self.link.command(name)
             resp.success, resp.message = ok, f"{name}: {reason}"
             return resp
@@ -369,6 +480,9 @@ class BenchNode(Node):
             "telemetry_stale_events": c.telemetry_stale,
             "last_error": c.last_error,
             "disturbance": self.cfg.mode,
+            "interlock": "; ".join(self.interlock_reasons())
+            or ("ready" if self.interlock else "off"),
+            "rig_stop": self.rig_stopped,
         }
         if link.state != BenchLink.READY:
             level, message = ERROR, f"link {link.state}"
@@ -381,6 +495,8 @@ class BenchNode(Node):
             )
         elif tel is None or time.monotonic() - tel.stamp > 0.5:
             level, message = WARN, "telemetry stale"
+        elif self.interlock_reasons():
+            level, message = WARN, f"interlock: {values['interlock']}"
         else:
             level, message = OK, f"Due {tel.state_name}"
         status = diagnostic_status("bench_driver: Due link", level, message, values, link.port)

@@ -35,7 +35,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from bench_driver import protocol as proto
 from bench_driver.due_firmware import DueFirmware, FirmwareSettings, watchdog_period_s
@@ -251,7 +251,7 @@ class DueEmulator:
     def stepper_velocities(self) -> Vec3:
         """Velocities [m/s] the steppers move at now (the step ISR's rates)."""
         with self._lock:
-            return tuple(ax.vel for ax in self.firmware.axes)  # type: ignore[return-value]
+            return tuple(ax.vel for ax in self.firmware.axes)  # type: ignore[return-value]  # three axes
 
     def messages(self, connection: int | None = None) -> list[RxRecord]:
         """Received commands (optionally of one connection), oldest first."""
@@ -301,7 +301,7 @@ class DueEmulator:
 
     def _do_command(self, kind: str, arg: object) -> None:
         if kind == "write":
-            self.usb.raw_write(arg)  # type: ignore[arg-type]
+            self.usb.raw_write(cast(bytes, arg))
         elif kind == "disappear":
             self.usb.pull_cable()
         elif kind == "reappear" and not self.usb.plugged_in:
@@ -312,7 +312,7 @@ class DueEmulator:
         elif kind in ("stall_in", "resume_in"):
             self.usb.set_host_takes_in(kind == "resume_in")
         elif kind == "switch":
-            which, axis = arg  # type: ignore[misc]
+            which, axis = cast(tuple[str, int], arg)
             fw = self.firmware
             (fw.lower_broken if which == "lower" else fw.upper_triggered).add(axis)
 

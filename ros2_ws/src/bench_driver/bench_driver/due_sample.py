@@ -33,7 +33,7 @@ class BenchSample:
 MeasureFn = Callable[[float, Sequence[float], Sequence[float], Sequence[float]], BenchSample]
 
 #: The sample before the first physics step: at rest, level.
-REST_SAMPLE = BenchSample((0.0,) * 3, (0.0,) * 3, (0.0, 0.0, proto.G0), (0.0,) * 3)  # type: ignore[arg-type]
+REST_SAMPLE = BenchSample((0.0,) * 3, (0.0,) * 3, (0.0, 0.0, proto.G0), (0.0,) * 3)
 
 
 class KinematicBench:
@@ -62,4 +62,4 @@ class KinematicBench:
             c * math.sin(roll) * math.cos(pitch),
             c * math.cos(roll) * math.cos(pitch),
         )
-        return BenchSample(tuple(pos), tuple(vel), accel, gyro)  # type: ignore[arg-type]
+        return BenchSample(tuple(pos), tuple(vel), accel, gyro)  # type: ignore[arg-type]  # three steppers: 3-tuples

@@ -92,10 +92,11 @@ class UsbCdcPort:
     # ------------------------------------------------------------------ data
     def read(self, timeout: float) -> bytes | None:
         """Bytes from the host within ``timeout`` [s] (None: nothing to read)."""
-        readable, _, _ = select.select([self._master], [], [], timeout)
+        # _master is None only after close(), and nothing reads a closed pty.
+        readable, _, _ = select.select([self._master], [], [], timeout)  # type: ignore[type-var]  # open: see above
         if not readable:
             return None
-        return os.read(self._master, 4096)  # type: ignore[arg-type]
+        return os.read(self._master, 4096)  # type: ignore[arg-type]  # open: see above
 
     def raw_write(self, data: bytes) -> None:
         """Bytes on the wire as they are (fault injection)."""

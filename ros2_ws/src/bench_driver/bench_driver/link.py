@@ -15,6 +15,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import serial
 
@@ -219,7 +220,8 @@ class BenchLink:
             self.want_running = name == "START" or self.want_running
         if not self.connected:
             return False, f"bench link {self.state}"
-        evt, box = threading.Event(), []
+        evt = threading.Event()
+        box: list[Any] = []
         seq = self._send(name, waiter=(evt, box))
         if seq is None:
             return False, "write failed"
@@ -378,7 +380,7 @@ class BenchLink:
     def _dispatch(self, msg: proto.Message, now: float) -> None:
         f = msg.fields
         if msg.name == "HELLO_REPLY":
-            self.firmware_version = tuple(f["firmware_version"])  # type: ignore[assignment]
+            self.firmware_version = tuple(f["firmware_version"])
             self.due_limits = {k: f[k] for k in ("stroke_limit_m", "v_max_m_s", "a_max_m_s2")}
             if f["protocol_version"] != proto.PROTOCOL_VERSION:
                 self.state = self.VERSION_MISMATCH

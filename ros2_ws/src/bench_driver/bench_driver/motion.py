@@ -94,4 +94,4 @@ class SetpointFollower:
 
     def reset(self) -> None:
         """Forget the stream (after STOP or a timeout)."""
-        self.__init__()
+        self.__init__()  # type: ignore[misc]  # re-run the field defaults; no subclass exists

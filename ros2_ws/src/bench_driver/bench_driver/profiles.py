@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import random
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 from bench_driver import protocol
@@ -97,7 +97,7 @@ class ProfileConfig:
 
     def with_updates(self, **changes: object) -> ProfileConfig:
         """A copy with some fields changed (validated)."""
-        new = replace(self, **changes)  # type: ignore[arg-type]
+        new = replace(self, **changes)  # type: ignore[arg-type]  # replace() checks the field names
         validate(new)
         return new
 
@@ -192,9 +192,7 @@ def max_random_tilt_deg(geometry: BenchGeometry, limit_m: float = STROKE_LIMIT_M
     return math.degrees(_largest(fits, math.radians(80.0))) / 2.0
 
 
-def platform_pose(
-    strokes: tuple[float, float, float] | list[float], geometry: BenchGeometry
-) -> tuple[float, float, float]:
+def platform_pose(strokes: Sequence[float], geometry: BenchGeometry) -> tuple[float, float, float]:
     """Three actuator strokes [m] -> platform (z [m], roll [rad], pitch [rad]).
 
     The platform is the plane through the three hinge points; z is its height above the
@@ -255,9 +253,9 @@ class DisturbanceProfile:
         s = self.clean_strokes(t)
         if self.cfg.noise_m > 0.0:
             n = self.cfg.noise_m
-            s = tuple(v + self._noise_rng.gauss(0.0, n) for v in s)  # type: ignore[assignment]
+            s = tuple(v + self._noise_rng.gauss(0.0, n) for v in s)  # type: ignore[assignment]  # still three strokes
         lim = self.cfg.stroke_limit_m
-        return tuple(min(lim, max(-lim, v)) for v in s)  # type: ignore[return-value]
+        return tuple(min(lim, max(-lim, v)) for v in s)  # type: ignore[return-value]  # still three strokes
 
     def clean_strokes(self, t: float) -> tuple[float, float, float]:
         """Actuator strokes [m] at time t [s] without noise."""
@@ -268,7 +266,7 @@ class DisturbanceProfile:
             phase = math.radians(cfg.delta_deg_s) * t
             eps = math.radians(cfg.epsilon_deg)
             a = cfg.amplitude_m
-            return tuple(a * math.cos(phase - k * eps) for k in range(3))  # type: ignore[return-value]
+            return tuple(a * math.cos(phase - k * eps) for k in range(3))  # type: ignore[return-value]  # k in range(3)
         roll, pitch = self.target_attitude(t)
         return strokes_for_pose(0.0, roll, pitch, cfg.geometry)
 
@@ -297,4 +295,4 @@ class DisturbanceProfile:
 
 def make_profile(**kwargs: object) -> DisturbanceProfile:
     """Build a profile from keyword settings of :class:`ProfileConfig`."""
-    return DisturbanceProfile(ProfileConfig(**kwargs))  # type: ignore[arg-type]
+    return DisturbanceProfile(ProfileConfig(**kwargs))  # type: ignore[arg-type]  # ProfileConfig checks the names

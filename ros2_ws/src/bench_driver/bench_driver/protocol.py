@@ -360,22 +360,22 @@ def _sat16(v: float) -> int:
 
 def accel_to_raw(a: Iterable[float]) -> tuple[int, int, int]:
     """Specific force [m/s²] -> MPU9250 counts (±4 g range)."""
-    return tuple(_sat16(v * ACCEL_LSB_PER_M_S2) for v in a)  # type: ignore[return-value]
+    return tuple(_sat16(v * ACCEL_LSB_PER_M_S2) for v in a)  # type: ignore[return-value]  # three axes in, three out
 
 
 def gyro_to_raw(w: Iterable[float]) -> tuple[int, int, int]:
     """Angular rate [rad/s] -> MPU9250 counts (±500 deg/s range)."""
-    return tuple(_sat16(v * GYRO_LSB_PER_RAD_S) for v in w)  # type: ignore[return-value]
+    return tuple(_sat16(v * GYRO_LSB_PER_RAD_S) for v in w)  # type: ignore[return-value]  # three axes in, three out
 
 
 def accel_from_raw(raw: Iterable[int]) -> tuple[float, float, float]:
     """MPU9250 counts -> specific force [m/s²]."""
-    return tuple(v / ACCEL_LSB_PER_M_S2 for v in raw)  # type: ignore[return-value]
+    return tuple(v / ACCEL_LSB_PER_M_S2 for v in raw)  # type: ignore[return-value]  # three axes in, three out
 
 
 def gyro_from_raw(raw: Iterable[int]) -> tuple[float, float, float]:
     """MPU9250 counts -> angular rate [rad/s]."""
-    return tuple(v / GYRO_LSB_PER_RAD_S for v in raw)  # type: ignore[return-value]
+    return tuple(v / GYRO_LSB_PER_RAD_S for v in raw)  # type: ignore[return-value]  # three axes in, three out
 
 
 def flag_names(value: int, table: Mapping[str, int]) -> list[str]:

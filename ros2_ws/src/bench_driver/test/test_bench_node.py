@@ -149,6 +149,7 @@ def test_node_publishes_bench_topics_over_dds(ros) -> None:
             Parameter("emulator_homing_s", value=0.1),
             Parameter("fade_s", value=0.2),
             Parameter("diagnostics_period_s", value=0.2),
+            Parameter("interlock", value=False),  # no rig: test_bench_interlock.py has one
         ],
     )
     probe = _Probe(ros.context, node)

@@ -12,6 +12,7 @@ imu_node:
     gyro_range_dps: 2000      # 250, 500, 1000, 2000
     accel_range_g: 8          # 2, 4, 8, 16
     bias_samples: 200         # gyro bias averaged at start while still (0 = from calibration)
+    bias_after: ""            # Bool topic that must be true first (rig.launch.xml: /odrive_node/ready)
     filter_gain: 0.5
     retry_period_s: 1.0
     diagnostics_period_s: 1.0

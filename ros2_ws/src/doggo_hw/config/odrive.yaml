@@ -25,6 +25,7 @@ odrive:
   discovery_timeout_s: 3.0    # one find_any attempt per board
   reconnect_period_s: 1.0     # pause between discovery attempts of a missing board
   arm_timeout_s: 1.0          # wait for CLOSED_LOOP_CONTROL after requesting it
+  rearm_ramp_s: 1.0           # after a re-arm: ramp from the measured pose to the command
   error_check_period_s: 0.5   # full error scan of a connected board
   # calib_scan_distance_rad: encoder offset calibration run at start-up when the encoder is
   # not ready (after every power-up); default 4 pi rad electrical: each link turns up to 27 deg

@@ -89,11 +89,11 @@ class ImuCalibration:
             raise ValueError(f"calibration file version {version}, expected {CALIBRATION_VERSION}")
         default = cls()
         return cls(
-            accel_offset=data.get("accel_offset_m_s2", default.accel_offset),  # type: ignore[arg-type]
-            accel_scale=data.get("accel_scale", default.accel_scale),  # type: ignore[arg-type]
-            gyro_bias=data.get("gyro_bias_rad_s", default.gyro_bias),  # type: ignore[arg-type]
-            mag_hard_iron=data.get("mag_hard_iron_t", default.mag_hard_iron),  # type: ignore[arg-type]
-            mag_soft_iron=data.get("mag_soft_iron", default.mag_soft_iron),  # type: ignore[arg-type]
+            accel_offset=data.get("accel_offset_m_s2", default.accel_offset),  # type: ignore[arg-type]  # JSON lists: __post_init__ makes arrays
+            accel_scale=data.get("accel_scale", default.accel_scale),  # type: ignore[arg-type]  # as above
+            gyro_bias=data.get("gyro_bias_rad_s", default.gyro_bias),  # type: ignore[arg-type]  # as above
+            mag_hard_iron=data.get("mag_hard_iron_t", default.mag_hard_iron),  # type: ignore[arg-type]  # as above
+            mag_soft_iron=data.get("mag_soft_iron", default.mag_soft_iron),  # type: ignore[arg-type]  # as above
         )
 
     def save(self, path: str | Path) -> None:

@@ -14,6 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 Quat = NDArray[np.float64]
+#: What the helpers accept: a list/tuple of floats or a numpy vector (e.g. a returned ``Quat``).
+Vec = Sequence[float] | NDArray[np.floating]
 
 
 def quat_from_rpy(roll: float, pitch: float, yaw: float) -> Quat:
@@ -31,7 +33,7 @@ def quat_from_rpy(roll: float, pitch: float, yaw: float) -> Quat:
     )
 
 
-def quat_to_rpy(q: Sequence[float]) -> tuple[float, float, float]:
+def quat_to_rpy(q: Vec) -> tuple[float, float, float]:
     """Roll, pitch, yaw [rad] of a quaternion (x, y, z, w)."""
     x, y, z, w = (float(v) for v in q)
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
@@ -40,7 +42,7 @@ def quat_to_rpy(q: Sequence[float]) -> tuple[float, float, float]:
     return roll, pitch, yaw
 
 
-def quat_to_matrix(q: Sequence[float]) -> NDArray[np.float64]:
+def quat_to_matrix(q: Vec) -> NDArray[np.float64]:
     """3x3 rotation matrix of a quaternion (x, y, z, w); normalises first."""
     x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
     return np.array(
@@ -57,7 +59,7 @@ def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
     return quat_to_matrix(quat_from_rpy(roll, pitch, yaw))
 
 
-def quat_multiply(a: Sequence[float], b: Sequence[float]) -> Quat:
+def quat_multiply(a: Vec, b: Vec) -> Quat:
     """Hamilton product ``a ⊗ b`` of two (x, y, z, w) quaternions."""
     ax, ay, az, aw = a
     bx, by, bz, bw = b
@@ -71,7 +73,7 @@ def quat_multiply(a: Sequence[float], b: Sequence[float]) -> Quat:
     )
 
 
-def quat_from_axis_angle(axis: Sequence[float], angle: float) -> Quat:
+def quat_from_axis_angle(axis: Vec, angle: float) -> Quat:
     """Quaternion (x, y, z, w) of a rotation by ``angle`` [rad] about ``axis``."""
     a = np.asarray(axis, dtype=float)
     n = np.linalg.norm(a)
@@ -81,12 +83,12 @@ def quat_from_axis_angle(axis: Sequence[float], angle: float) -> Quat:
     return np.array([a[0] * s, a[1] * s, a[2] * s, math.cos(angle / 2)])
 
 
-def quat_angle_between(a: Sequence[float], b: Sequence[float]) -> float:
+def quat_angle_between(a: Vec, b: Vec) -> float:
     """Angle [rad] of the rotation taking orientation ``a`` to ``b``."""
     d = abs(float(np.dot(np.asarray(a) / np.linalg.norm(a), np.asarray(b) / np.linalg.norm(b))))
     return 2.0 * math.acos(min(1.0, d))
 
 
-def tilt_angle(q: Sequence[float]) -> float:
+def tilt_angle(q: Vec) -> float:
     """Angle [rad] between the frame's z axis and the parent's z axis (yaw-free tilt)."""
     return math.acos(max(-1.0, min(1.0, float(quat_to_matrix(q)[2, 2]))))

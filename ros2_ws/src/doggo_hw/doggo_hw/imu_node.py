@@ -10,6 +10,10 @@ Topics (names from :func:`doggo_policy.contract.topic`, REP-145, frame ``imu_lin
 - ``/imu/mag`` (sensor_msgs/MagneticField, tesla): only when ``use_mag`` is true; with
   ``use_mag`` false the publisher is not created at all (nothing to mistake for a reading).
 - ``/diagnostics``: one status "imu_node: MPU9250" every ``diagnostics_period_s``.
+- ``/imu_node/ready`` (std_msgs/Bool, transient local, ``contract.IMU_READY_TOPIC``): true
+  once the start-up gyro-bias estimate is done and samples are published (state
+  ``running``), every 0.5 s; ``bench_node``'s interlock waits for it, so the bench stays
+  still while the bias is estimated.
 
 Covariances (diagonal, from the ``*_stddev`` parameters): angular velocity 0.005 rad/s,
 linear acceleration 0.05 m/s^2 (noise plus calibration residual), magnetic field 1 µT,
@@ -20,7 +24,9 @@ Parameters: ``bus`` (1), ``address`` (0x68 = 104), ``rate_hz`` (200; also sets S
 ``frame_id`` (contract.IMU_FRAME_ID), ``mount_rpy`` ([0, 0, 0] rad: the chip's rotation in
 ``imu_link``, readings are rotated by it), ``use_mag`` (false), ``calibration_file`` ("" = none;
 YAML from ``ros2 run doggo_hw calibrate_imu``), ``gyro_range_dps`` (2000), ``accel_range_g``
-(8), ``bias_samples`` (200; 0 = use the calibration file's gyro bias), ``filter_gain`` (0.5),
+(8), ``bias_samples`` (200; 0 = use the calibration file's gyro bias), ``bias_after`` (""; a
+std_msgs/Bool topic such as ``/odrive_node/ready``: the gyro-bias estimate starts only once it
+reads true, i.e. with the robot held still by its armed motors), ``filter_gain`` (0.5),
 ``retry_period_s`` (1.0), ``diagnostics_period_s`` (1.0), and ``emulate`` (""): a preset name of
 :mod:`doggo_hw.mpu9250_emulator` ("still", "tilted", "sway", "tumble", "missing") makes the
 node use the emulated bus, on wall-clock time, instead of opening ``/dev/i2c-<bus>``; so the
@@ -50,6 +56,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField
+from std_msgs.msg import Bool
 
 from doggo_hw.imu_fusion import (
     GyroBiasEstimator,
@@ -63,6 +70,7 @@ from doggo_policy import contract
 from doggo_policy.ros_util import (
     CONTROL_QOS,
     ERROR,
+    LATCHED_QOS,
     OK,
     STALE,
     WARN,
@@ -91,6 +99,7 @@ class ImuNodeConfig:
     accel_range_g: int = 8
     emulate: str = ""
     bias_samples: int = 200
+    bias_after: str = ""  #: Bool topic that must read true before the bias estimate starts
     filter_gain: float = 0.5
     retry_period_s: float = 1.0
     diagnostics_period_s: float = 1.0
@@ -132,7 +141,7 @@ class ImuNode(Node):
     """Reads the MPU9250 at ``rate_hz``, fuses, publishes (see the module docstring)."""
 
     def __init__(self, bus_factory: BusFactory | None = None, **kwargs: object) -> None:
-        super().__init__("imu_node", **kwargs)  # type: ignore[arg-type]
+        super().__init__("imu_node", **kwargs)  # type: ignore[arg-type]  # Node's own keyword arguments
         self.cfg = self._read_parameters()
         self._bus_factory = bus_factory or default_bus_factory
         self._calibration = (
@@ -171,6 +180,12 @@ class ImuNode(Node):
         )
         self._pub_diag = self.create_publisher(DiagnosticArray, topic("diagnostics"), 10)
         self._timer = self.create_timer(self._period, self._tick)
+        self._pub_ready = self.create_publisher(Bool, contract.IMU_READY_TOPIC, LATCHED_QOS)
+        self._bias_gate_open = not self.cfg.bias_after
+        if self.cfg.bias_after:
+            self.create_subscription(Bool, self.cfg.bias_after, self._on_bias_gate, LATCHED_QOS)
+        self._ready: bool | None = None
+        self.create_timer(0.5, self._publish_ready)
         self._diag_timer = self.create_timer(self.cfg.diagnostics_period_s, self._publish_diag)
         self.get_logger().info(
             f"MPU9250 at {self.cfg.address:#04x} on "
@@ -188,7 +203,7 @@ class ImuNode(Node):
         values["mount_rpy"] = tuple(rpy)
         for name in ("rate_hz", "filter_gain", "retry_period_s", "diagnostics_period_s"):
             values[name] = float(values[name])
-        cfg = ImuNodeConfig(**values)  # type: ignore[arg-type]
+        cfg = ImuNodeConfig(**values)
         if cfg.rate_hz <= 0:
             raise ValueError("rate_hz must be > 0")
         cfg.driver_config()  # validates address and ranges
@@ -311,6 +326,8 @@ class ImuNode(Node):
         if not (np.all(np.isfinite(accel)) and np.all(np.isfinite(gyro_raw))):
             return
         if self.state == "bias":
+            if not self._bias_gate_open:
+                return  # the robot is not held yet: its samples are not for the estimate
             self._bias_estimator.add(gyro_raw, accel)
             if not self._bias_estimator.done:
                 return
@@ -344,7 +361,7 @@ class ImuNode(Node):
         self._filter.update(gyro_l, accel_l, self._last_mag if mag_fresh else None, dt)
         self._publish(stamp.to_msg(), gyro_l, accel_l, self._filter.quaternion)
         if mag_raw is not None and self._pub_mag is not None:
-            self._publish_mag(stamp.to_msg(), self._last_mag)  # type: ignore[arg-type]
+            self._publish_mag(stamp.to_msg(), self._last_mag)  # type: ignore[arg-type]  # set with mag_raw above
         self.samples_published += 1
         self._last_publish_mono = now
         self._rate_window.append(now)
@@ -395,6 +412,8 @@ class ImuNode(Node):
         now = time.monotonic()
         if self.state in ("disconnected", "io_error"):
             return ERROR, self.last_error or "not connected"
+        if self.state == "bias" and not self._bias_gate_open:
+            return WARN, f"waiting for {self.cfg.bias_after} before the gyro-bias estimate"
         if self.state == "bias":
             msg = "estimating gyro bias: keep the robot still"
             return WARN, f"{msg} (last attempt: {self.last_error})" if self.last_error else msg
@@ -426,6 +445,19 @@ class ImuNode(Node):
         status = diagnostic_status(DIAGNOSTIC_NAME, level, message, values, hardware_id=hw)
         publish_diagnostics(self, self._pub_diag, [status])
 
+    def _on_bias_gate(self, msg: Bool) -> None:
+        if msg.data and not self._bias_gate_open:
+            self.get_logger().info(f"{self.cfg.bias_after} true: gyro-bias estimate starts")
+        self._bias_gate_open = self._bias_gate_open or bool(msg.data)
+
+    def _publish_ready(self) -> None:
+        """``/imu_node/ready``: true once the gyro bias is estimated and samples flow."""
+        ready = self.state == "running"
+        if ready != self._ready:
+            self.get_logger().info(f"{contract.IMU_READY_TOPIC}: {ready} ({self.state})")
+            self._ready = ready
+        self._pub_ready.publish(Bool(data=ready))
+
     def destroy_node(self) -> None:
         """Close the bus, then destroy the node."""
         self._close_bus()
@@ -434,7 +466,7 @@ class ImuNode(Node):
 
 def run(bus_factory: BusFactory | None = None, args: Sequence[str] | None = None) -> None:
     """Init rclpy, spin an :class:`ImuNode` with ``bus_factory`` until shutdown."""
-    rclpy.init(args=args)
+    rclpy.init(args=None if args is None else list(args))
     node = None
     try:
         node = ImuNode(bus_factory)

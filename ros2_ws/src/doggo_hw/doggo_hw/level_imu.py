@@ -32,13 +32,13 @@ import yaml
 
 from doggo_hw.calibrate_imu import CalibrationError, record, run_on_bus, still_windows, tool_parser
 from doggo_hw.imu_fusion import ImuCalibration, MountRotation
-from doggo_hw.imu_math import quat_from_rpy, quat_multiply, quat_to_rpy
+from doggo_hw.imu_math import Vec, quat_from_rpy, quat_multiply, quat_to_rpy
 from doggo_hw.mpu9250 import Mpu9250, Mpu9250Config, SMBusLike
 
 LOG = logging.getLogger("doggo_hw.level_imu")
 
 
-def apparent_tilt(specific_force_link: Sequence[float]) -> tuple[float, float]:
+def apparent_tilt(specific_force_link: Vec) -> tuple[float, float]:
     """Roll and pitch [rad] of ``imu_link`` from a still specific force in it (z up: +g)."""
     fx, fy, fz = (float(v) for v in specific_force_link)
     if not all(math.isfinite(v) for v in (fx, fy, fz)) or math.hypot(fx, fy, fz) < 1.0:

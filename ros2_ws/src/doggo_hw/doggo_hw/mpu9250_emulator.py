@@ -65,7 +65,7 @@ def still(roll: float = 0.0, pitch: float = 0.0, yaw: float = 0.0) -> Motion:
     q = tuple(quat_from_rpy(roll, pitch, yaw))
 
     def motion(_t: float) -> MotionState:
-        return MotionState(q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+        return MotionState(q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
     return motion
 
@@ -77,7 +77,7 @@ def sway(amplitude_rad: float = math.radians(5.0), frequency_hz: float = 0.5) ->
     def motion(t: float) -> MotionState:
         roll = amplitude_rad * math.sin(w * t)
         rate = amplitude_rad * w * math.cos(w * t)
-        return MotionState(tuple(quat_from_rpy(roll, 0.0, 0.0)), (rate, 0.0, 0.0), (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+        return MotionState(tuple(quat_from_rpy(roll, 0.0, 0.0)), (rate, 0.0, 0.0), (0.0, 0.0, 0.0))
 
     return motion
 
@@ -107,14 +107,14 @@ def keyframes(
         zero = (0.0, 0.0, 0.0)
         i = int(t // segment) if t > 0 else 0
         if i >= len(moves):
-            return MotionState(tuple(qs[-1]), zero, zero)  # type: ignore[arg-type]
+            return MotionState(tuple(qs[-1]), zero, zero)
         tau = t - i * segment
         if tau < hold_s:
-            return MotionState(tuple(qs[i]), zero, zero)  # type: ignore[arg-type]
+            return MotionState(tuple(qs[i]), zero, zero)
         axis, angle = moves[i]
         frac = (tau - hold_s) / move_s
         q = quat_multiply(qs[i], quat_from_axis_angle(axis, angle * frac))
-        return MotionState(tuple(q), tuple(axis * angle / move_s), zero)  # type: ignore[arg-type]
+        return MotionState(tuple(q), tuple(axis * angle / move_s), zero)
 
     return motion
 

@@ -8,7 +8,12 @@ Start-up of a board (each time it is found):
      ``controller.config.input_mode`` (with ``input_filter_bandwidth`` of
      ``doggo_policy.actuator.ODRIVE`` for POS_FILTER: the firmware default of 2/s would lag
      the 100 Hz commands by ~0.5 s), ``config.watchdog_timeout``, ``watchdog_feed()``, then
-     ``config.enable_watchdog = True``;
+     ``config.enable_watchdog = True``; then it reads back every setting of
+     ``odrive_config.expected_axis_settings`` (pole pairs, ``torque_constant``, ``cpr``,
+     ``vel_limit``, ``pos_gain``, ``vel_gain``, ``vel_integrator_gain`` of
+     ``doggo_policy.actuator.ODRIVE``, and ``use_index``, ``startup_*``, step/dir and
+     sensorless all off): a mismatch is a FAULT naming the setting, the board's value and the
+     expected one (``odrive_setup --apply`` writes them);
   3. CALIBRATING: the encoders are incremental without index, so after every power-up
      ``encoder.is_ready`` is false and closed loop would fail at once with
      ``MOTOR_ERROR_UNKNOWN_PHASE_ESTIMATE`` (fw-v0.5.4 ``foc.cpp``): every axis that is not
@@ -17,12 +22,22 @@ Start-up of a board (each time it is found):
      legs must be free: the README of doggo_hw says how much they move).  The bridge feeds
      the watchdog, waits until each request is taken (``requested_state`` reads UNDEFINED)
      and the axis is back in IDLE, with a timeout of twice the calibration's duration plus
-     1 s; any error, or an encoder still not ready, is a FAULT;
+     1 s; any error, or an encoder still not ready, is a FAULT.  Only before the board's
+     first arming in this run of the node: a board that is not ready after that has
+     rebooted (its count restarted at 0 wherever the legs were, fw-v0.5.4 ``encoder.cpp``
+     ``Encoder::apply_config``), and the scan would turn the legs under the standing robot.
+     That is the FAULT ``joint zero lost: re-home the robot``, latched for the run: its joint
+     angles are published as NaN and ``clear_errors`` leaves it.  Re-homing: robot on the
+     stand, links at joint zero, power-cycle the board there (its count restarts at the
+     zero), then restart the node (a new run, which calibrates before its first arming);
   4. reads ``encoder.config.direction`` (±1) of each axis: Iq's sign follows it, and the
      published effort is corrected by it (``odrive_config.motor_current_to_joint_effort``);
   5. arm: ``controller.input_pos`` = the measured position (no jump), feed, request
      ``AXIS_STATE_CLOSED_LOOP_CONTROL`` and wait for ``current_state`` to report it (a request
-     taken while the axis stays IDLE is a refusal: FAULT at once).
+     taken while the axis stays IDLE is a refusal: FAULT at once).  A re-arm (after IDLE, a
+     clear or a reconnect) then ramps the targets linearly from that pose to the commands
+     over ``rearm_ramp_s``, so a collapsed robot is not yanked to the command at the
+     current limit.
 
 Each cycle (``cycle_rate_hz``): per axis read ``encoder.pos_estimate``,
 ``encoder.vel_estimate``, ``motor.current_control.Iq_measured``, ``current_state``, call
@@ -31,10 +46,13 @@ then write ``controller.input_pos`` (targets clamped to the contract limits).  E
 ``error_check_period_s`` a full error scan runs.
 
 Faults and safe states:
-- no command for ``command_timeout_s``: HOLD the last target (or nominal, ``hold_mode``);
-  after a further ``idle_after_s``: IDLE.  A fresh command re-arms the board.
+- before the first command of the run: HOLD the pose of arming, without a time limit (the
+  policy may start later than the boards; going limp would drop the robot on the bench).
+- no command for ``command_timeout_s`` after that: HOLD the last target (or nominal,
+  ``hold_mode``); after a further ``idle_after_s``: IDLE.  A fresh command re-arms the board.
 - an axis leaves closed loop or any error is set: both axes of that board IDLE, errors decoded,
-  FAULT; no commands go to it until :meth:`ODriveBridge.clear_errors`.
+  FAULT; no commands go to it until :meth:`ODriveBridge.clear_errors`, which clears the
+  board's errors and runs steps 2-5 again (a fault at connect skipped them).
 - a board that raises on access (dead fibre object after unplug / USB I/O error): LOST; the
   worker rediscovers it in the background (its firmware watchdog idles it meanwhile).
 - health is judged by the age of a board's last completed cycle: a worker stuck in a libfibre
@@ -44,6 +62,8 @@ Faults and safe states:
 - while any board is lost, faulted, stuck or not yet armed, the other boards ignore commands
   and HOLD their last target; after ``idle_after_s`` of that they go IDLE.  When every board
   is healthy again, fresh commands re-arm them.
+- :meth:`ODriveBridge.set_stopped` (the rig's stop): every armed board holds the pose
+  measured at the stop, ignoring commands, without idling; on release commands ramp in.
 - :meth:`ODriveBridge.stop`: every reachable axis to IDLE.
 """
 
@@ -66,10 +86,12 @@ from odrive.utils import Event
 from doggo_hw.odrive_config import (
     AxisConfig,
     ODriveConfig,
+    expected_axis_settings,
     joint_to_motor_turns,
     motor_current_to_joint_effort,
     motor_turns_to_joint,
     motor_vel_to_joint,
+    setting_matches,
 )
 from doggo_policy import contract
 from doggo_policy.actuator import ODRIVE
@@ -82,6 +104,16 @@ def offset_calibration_s(scan_distance_rad: float, scan_omega_rad_s: float) -> f
     """Duration [s] of an offset calibration: lock, then the scan forward and back."""
     return OFFSET_CALIBRATION_LOCK_S + 2.0 * scan_distance_rad / scan_omega_rad_s
 
+
+#: The FAULT of a board whose encoder lost its count after it armed (a reboot mid-run).
+ZERO_LOST = "joint zero lost: re-home the robot"
+
+#: The HOLD reason of an armed board before the first command of the run: it holds the pose
+#: of arming however long that takes (no idle-on-no-command before the policy ever ran).
+WAITING_FIRST_COMMAND = "armed: holding the pose until the first command"
+
+#: The HOLD reason of a board under the rig's stop (``ODriveBridge.set_stopped``).
+RIG_STOP = "rig stop: holding the measured pose"
 
 #: A finder: (serial hex string, cancellation token) -> board object, or None if cancelled.
 Finder = Callable[[str, Event], Any]
@@ -267,6 +299,11 @@ class _BoardWorker:
         self.reconnects = 0
         self.cycles = 0
         self._enc_dir = [1] * len(axes)  #: encoder.config.direction per axis
+        self._armed_once = False  #: armed in this run of the node: its joint zero is in use
+        self._zero_lost = False  #: latched: not ready after arming (cleared by a node restart)
+        self._ramp_pending = False  #: re-armed: the next command starts a ramp
+        self._ramp_t0: float | None = None  #: start of the re-arm ramp [s, monotonic]
+        self._ramp_from: list[float] = list(contract.NOMINAL_POSITIONS)
         self._progress = time.monotonic()  #: last completed cycle or state change
         self._times: deque[float] = deque(maxlen=200)
         self._io: deque[float] = deque(maxlen=200)
@@ -381,16 +418,43 @@ class _BoardWorker:
         report = read_error_report(odrv)
         self.odrv = odrv
         self.log.info(f"ODrive {self.serial} found")
+        if self._zero_lost:
+            self._fault(odrv, report, ZERO_LOST)
+            return
         if report and not only_watchdog_errors(report):
             self._fault(odrv, report, "errors present at connect")
             return
         if report:  # an expired watchdog re-trips at once unless fed before the clear
             self._feed(odrv)
             odrv.clear_errors()
+        self._bring_up(odrv)
+
+    def _bring_up(self, odrv: Any) -> bool:
+        """Steps 2-5 of the module docstring: at connect and after every clear_errors, so a
+        board that faulted at connect gets every step it skipped."""
         for axis in self._axes(odrv):
             self._configure(axis)
-        if self._calibrate(odrv) and self._read_directions(odrv):
-            self._arm(odrv)
+        steps = (self._check_settings, self._calibrate, self._read_directions, self._arm)
+        return all(step(odrv) for step in steps)
+
+    def _check_settings(self, odrv: Any) -> bool:
+        """Read back what the project expects of every axis (step 2b); a mismatch is a FAULT."""
+        wrong = []
+        expected = expected_axis_settings()
+        for ax_cfg, axis in zip(self.axes, self._axes(odrv), strict=True):
+            for path, want in expected.items():
+                obj = axis
+                for part in path.split("."):
+                    obj = getattr(obj, part)
+                if not setting_matches(obj, want):
+                    wrong.append(
+                        f"axis{ax_cfg.axis}.{path} = {obj!r} on the board, expected {want!r}"
+                    )
+        if not wrong:
+            return True
+        why = "settings differ from doggo_policy.actuator.ODRIVE / odrive_config (run odrive_setup --apply): "
+        self._fault(odrv, read_error_report(odrv), why + "; ".join(wrong))
+        return False
 
     def _axes(self, odrv: Any) -> list[Any]:
         return [getattr(odrv, f"axis{a.axis}") for a in self.axes]
@@ -412,6 +476,11 @@ class _BoardWorker:
         todo = [(a, ax) for a, ax in pairs if not ax.encoder.is_ready]
         if not todo:
             return True
+        if self._armed_once:  # rebooted since: the count restarted wherever the legs were
+            self._zero_lost = True
+            names = ", ".join(f"axis{a.axis}" for a, _ in todo)
+            self._fault(odrv, read_error_report(odrv), f"{ZERO_LOST} ({names} not ready)")
+            return False
         if not all(ax.motor.is_calibrated for _, ax in todo):
             why = "motor not calibrated: run odrive_setup --apply --calibrate"
             self._fault(odrv, read_error_report(odrv), why)
@@ -484,8 +553,27 @@ class _BoardWorker:
                 return False
             time.sleep(0.005)
         self._hold_since = time.monotonic()
+        self._ramp_pending = self._armed_once  # a re-arm: ramp from this pose to the command
+        self._armed_once = True
         self._set_state(BoardState.HOLD, "armed")
         return True
+
+    def _ramped(self, targets: list[float], now: float) -> list[float]:
+        """After a re-arm, blend from the held (measured) pose to the command over
+        ``rearm_ramp_s`` instead of jumping to it at the current limit."""
+        if self._ramp_pending:
+            self._ramp_pending = False
+            self._ramp_from, self._ramp_t0 = list(self._hold), now
+        if self._ramp_t0 is None:
+            return targets
+        a = (now - self._ramp_t0) / self.cfg.rearm_ramp_s
+        if a >= 1.0:
+            self._ramp_t0 = None
+            return targets
+        out = list(targets)
+        for i in self.index:
+            out[i] = self._ramp_from[i] + a * (targets[i] - self._ramp_from[i])
+        return out
 
     def _feed(self, odrv: Any) -> None:
         for ax_cfg in self.axes:
@@ -519,7 +607,8 @@ class _BoardWorker:
             fb.append((ax_cfg, pos, vel, iq, st))
         rows = []
         for i, d, (a, p, v, q, _) in zip(self.index, self._enc_dir, fb, strict=True):
-            joint = (motor_turns_to_joint(p, a), motor_vel_to_joint(v, a))
+            angle = math.nan if self._zero_lost else motor_turns_to_joint(p, a)
+            joint = (angle, motor_vel_to_joint(v, a))
             rows.append((i, *joint, motor_current_to_joint_effort(q, a, d)))
         self.bridge._store_feedback(rows)
         now = time.monotonic()
@@ -542,7 +631,27 @@ class _BoardWorker:
             self._progress = time.monotonic()
             self.cycles += 1
 
+    def _hold_for_stop(self, odrv: Any, now: float) -> None:
+        """The rig's stop: an armed board holds the pose measured when it came, ignores
+        commands and never idles for lack of them; an idle board stays idle."""
+        if self.state not in (BoardState.ACTIVE, BoardState.HOLD):
+            return
+        if self.reason != RIG_STOP:
+            pos, _, _ = self.bridge.feedback()
+            for i in self.index:
+                if math.isfinite(pos[i]):
+                    self._hold[i] = _clamp(pos[i], i)
+            self._ramp_pending = True  # released: ramp from here to the commands
+            self._set_state(BoardState.HOLD, RIG_STOP)
+        self._hold_since = now
+        for ax_cfg, i in zip(self.axes, self.index, strict=True):
+            turns = joint_to_motor_turns(self._hold[i], ax_cfg)
+            getattr(odrv, f"axis{ax_cfg.axis}").controller.input_pos = turns
+
     def _control(self, odrv: Any, now: float) -> None:
+        if self.bridge.stopped:
+            self._hold_for_stop(odrv, now)
+            return
         cmd = self.bridge.command()
         degraded = self.bridge.degraded_since(self)
         fresh = now - cmd.stamp <= self.cfg.command_timeout_s
@@ -561,10 +670,13 @@ class _BoardWorker:
             targets = self._hold
         elif fresh:
             self._set_state(BoardState.ACTIVE, "following commands")
-            targets = list(cmd.targets)
+            targets = self._ramped(list(cmd.targets), now)
             for i in self.index:
                 self._hold[i] = targets[i]
             self._hold_since = now
+        elif cmd.seq == 0:  # start-up: hold the pose of arming until the policy runs
+            self._set_state(BoardState.HOLD, WAITING_FIRST_COMMAND)
+            targets = self._hold
         else:
             since = max(cmd.stamp + self.cfg.command_timeout_s, self._hold_since)
             if now - since > self.cfg.idle_after_s:
@@ -581,6 +693,10 @@ class _BoardWorker:
 
     def _clear(self, odrv: Any) -> None:
         self._clear_request.clear()
+        if self._zero_lost:  # not for clear_errors: a person re-homes, then restarts the node
+            self.log.error(f"ODrive {self.serial}: {ZERO_LOST}, then restart odrive_node")
+            self._clear_done.set()
+            return
         try:
             self._feed(odrv)
             odrv.clear_errors()
@@ -589,8 +705,8 @@ class _BoardWorker:
                 self._fault(odrv, report, "errors persist after clear_errors")
             else:
                 self.errors = []
-                self.log.info(f"ODrive {self.serial}: errors cleared, re-arming")
-                self._arm(odrv)
+                self.log.info(f"ODrive {self.serial}: errors cleared, start-up again")
+                self._bring_up(odrv)
         finally:
             self._clear_done.set()
 
@@ -635,6 +751,7 @@ class ODriveBridge:
         self.lock = threading.RLock()
         self.stop_event = threading.Event()
         self._cmd = _Command()
+        self.stopped = False  #: the rig's stop (set_stopped)
         self._fb = _Feedback()
         self._fb_stamp = [math.nan] * contract.NUM_JOINTS
         self.workers = [_BoardWorker(self, s, a) for s, a in config.boards().items()]
@@ -682,6 +799,13 @@ class ODriveBridge:
         with self.lock:
             return self._cmd
 
+    def set_stopped(self, stopped: bool) -> None:
+        """The rig's stop (``/rig/stop``): true: armed boards hold their measured pose and
+        ignore commands; false: commands ramp back in (``rearm_ramp_s``)."""
+        if bool(stopped) != self.stopped:
+            self.log.info(f"rig stop {'ON: holding' if stopped else 'released'}")
+        self.stopped = bool(stopped)
+
     # ------------------------------------------------------------------ feedback / status
     def _store_feedback(self, rows: list[tuple[int, float, float, float]]) -> None:
         now = time.monotonic()
@@ -704,7 +828,7 @@ class ODriveBridge:
         now = time.monotonic()
         with self.lock:
             ok = [now - t <= max_age for t in self._fb_stamp]
-            return tuple(
+            return tuple(  # type: ignore[return-value]  # three arrays in, three lists out
                 [x if good else math.nan for x, good in zip(arr, ok, strict=True)]
                 for arr in (self._fb.position, self._fb.velocity, self._fb.effort)
             )
@@ -717,8 +841,8 @@ class ODriveBridge:
         """Since when some board other than ``me`` is unhealthy (None if all are healthy)."""
         now = time.monotonic()
         times = [w.unhealthy_from(now) for w in self.workers if w is not me]
-        times = [t for t in times if t is not None]
-        return min(times) if times else None
+        since = [t for t in times if t is not None]
+        return min(since) if since else None
 
     def clear_errors(self, timeout_s: float = 2.0) -> dict[str, str]:
         """Clear errors on every FAULT board and re-arm it; returns serial -> resulting state."""

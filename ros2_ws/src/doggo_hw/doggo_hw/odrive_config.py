@@ -49,6 +49,24 @@ POLE_PAIRS = 11
 #: a quarter of the firmware's 16 pi (``encoder.hpp``), see :func:`offset_calibration_travel_deg`.
 CALIB_SCAN_DISTANCE_RAD = 4.0 * math.pi
 
+#: Axis flags (path below ``axisN``) the rig depends on, all off (fw-v0.5.4 ``axis.hpp``,
+#: ``encoder.hpp``): no index (``use_index`` adds an index search to the full calibration and
+#: makes the offset calibration fail with INDEX_NOT_FOUND_YET, ``encoder.cpp``
+#: ``run_offset_calibration``); nothing at boot (``axis.cpp`` ``run_state_machine_loop`` runs
+#: the ``startup_*`` states at every power-up: a scan or closed loop under the standing robot);
+#: no step/dir input and no sensorless mode (the host sends positions over USB).
+RIG_FLAGS: dict[str, bool] = {
+    "encoder.config.use_index": False,
+    "config.startup_motor_calibration": False,
+    "config.startup_encoder_index_search": False,
+    "config.startup_encoder_offset_calibration": False,
+    "config.startup_closed_loop_control": False,
+    "config.startup_homing": False,
+    "config.enable_step_dir": False,
+    "config.step_dir_always_on": False,
+    "config.enable_sensorless_mode": False,
+}
+
 _HEX = re.compile(r"^(0x)?[0-9A-Fa-f]+$")
 _TOP_KEY = "odrive"
 
@@ -84,6 +102,7 @@ class ODriveConfig:
     discovery_timeout_s: float = 3.0  #: one find_any attempt
     reconnect_period_s: float = 1.0  #: pause between discovery attempts
     arm_timeout_s: float = 1.0  #: wait for CLOSED_LOOP_CONTROL after requesting it
+    rearm_ramp_s: float = 1.0  #: after a re-arm, ramp from the measured pose to the command
     error_check_period_s: float = 0.5  #: full error scan period while connected
     calib_scan_distance_rad: float = CALIB_SCAN_DISTANCE_RAD  #: offset calibration scan
     hold_mode: str = "last"  #: "last" command (or pose at arming) or contract "nominal"
@@ -99,6 +118,33 @@ class ODriveConfig:
     def axis_for(self, joint: str) -> AxisConfig:
         """The AxisConfig of a contract joint."""
         return self.axes[contract.joint_index(joint)]
+
+
+def expected_axis_settings() -> dict[str, float | int | bool]:
+    """What every axis must hold (path below ``axisN``): the gains, limit and motor / encoder
+    constants of ``doggo_policy.actuator.ODRIVE`` (what the policy was trained with), the
+    motor's pole pairs and :data:`RIG_FLAGS`.  ``odrive_setup`` writes them; the bridge reads
+    them back at connect."""
+    return {
+        "motor.config.pole_pairs": POLE_PAIRS,
+        "motor.config.torque_constant": ODRIVE.torque_constant_nm_per_a,
+        "encoder.config.cpr": ODRIVE.encoder_cpr,
+        "controller.config.vel_limit": ODRIVE.vel_limit,
+        "controller.config.pos_gain": ODRIVE.pos_gain,
+        "controller.config.vel_gain": ODRIVE.vel_gain,
+        "controller.config.vel_integrator_gain": ODRIVE.vel_integrator_gain,
+        **RIG_FLAGS,
+    }
+
+
+def setting_matches(board_value: object, expected: float | int | bool) -> bool:
+    """Whether a value read from a board is the expected one (floats travel as float32)."""
+    if isinstance(expected, bool | int):
+        return board_value == expected
+    try:
+        return math.isclose(float(board_value), expected, rel_tol=1e-6, abs_tol=1e-9)  # type: ignore[arg-type]  # non-numbers raise, caught below
+    except (TypeError, ValueError):
+        return False
 
 
 # --------------------------------------------------------------------------------------------
@@ -293,6 +339,7 @@ def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
         discovery_timeout_s=pos("discovery_timeout_s"),
         reconnect_period_s=pos("reconnect_period_s"),
         arm_timeout_s=pos("arm_timeout_s"),
+        rearm_ramp_s=pos("rearm_ramp_s"),
         error_check_period_s=pos("error_check_period_s"),
         calib_scan_distance_rad=pos("calib_scan_distance_rad"),
         hold_mode=hold_mode,

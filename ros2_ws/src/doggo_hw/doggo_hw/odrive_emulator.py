@@ -31,10 +31,24 @@ unless a path is given):
 - motor calibration (``AXIS_STATE_MOTOR_CALIBRATION``, ``motor.cpp`` ``Motor::run_calibration``:
   ``measure_phase_resistance`` 3000 ms + ``measure_phase_inductance`` 1250 ms) sets
   ``motor.is_calibrated``; the rotor does not move in the emulation.
-  ``AXIS_STATE_FULL_CALIBRATION_SEQUENCE`` chains motor and offset calibration (no index).
+  ``AXIS_STATE_FULL_CALIBRATION_SEQUENCE`` chains motor calibration, the index search if
+  ``encoder.config.use_index`` (``axis.cpp`` ``run_state_machine_loop``) and the offset
+  calibration.
+- index search (``encoder.cpp`` ``Encoder::run_index_search``, ``axis.cpp``
+  ``run_lockin_spin`` with ``default_calibration``): sets ``use_index``, spins the rotor open
+  loop (20 rad/s² up to 40 rad/s electrical); the emulated encoders give no index pulse
+  (Doggo's are used without index), so it ends by distance after 100 electrical turns
+  (9.1 motor turns) with ``index_found`` false, and the offset calibration that follows fails
+  with ``ENCODER_ERROR_INDEX_NOT_FOUND_YET`` (``Encoder::run_offset_calibration``).
+- boot requests ``AXIS_STATE_STARTUP_SEQUENCE`` (``axis.hpp`` ``requested_state_``): the chain of
+  the ``config.startup_*`` flags (``axis.cpp`` ``run_state_machine_loop``; homing is not
+  emulated and fails with ``AXIS_ERROR_INVALID_STATE``).
 - closed loop (``axis.cpp`` ``run_state_machine_loop`` / ``start_closed_loop_control``): refused
   with ``AXIS_ERROR_INVALID_STATE`` unless ``motor.is_calibrated`` and
-  ``encoder.config.direction != 0``; feeds the watchdog; ``input_pos`` := ``pos_estimate``;
+  ``encoder.config.direction != 0``; a motor, encoder or controller error left set does not
+  stop it (``motor.cpp`` ``Motor::arm`` does not look at them), an axis error disarms it at
+  once (``main.cpp`` ``control_loop_cb``: ``Axis::do_checks`` returns ``check_for_errors``,
+  the axis's error word only); feeds the watchdog; ``input_pos`` := ``pos_estimate``;
   ``motor.direction_`` := ``encoder.config.direction``.  Without ``encoder.is_ready`` the
   encoder gives no phase (``encoder.cpp`` ``Encoder::update``), so the current controller
   fails at once with ``MOTOR_ERROR_UNKNOWN_PHASE_ESTIMATE`` (``foc.cpp``
@@ -56,17 +70,20 @@ unless a path is given):
   reboots before replying, so the call raises ``ObjectLostError`` (as
   ``odrive/configuration.py`` ``restore_config`` of the odrive 0.5.4 package expects) and the
   handle is dead.  Boot (``main.cpp`` / ``*::apply_config``): saved configuration, no errors,
-  IDLE, ``is_calibrated = motor.config.pre_calibrated``, ``is_ready`` false (an incremental
-  encoder is ready only after an offset calibration, or at the index when pre-calibrated),
-  the incremental count restarts at 0, the watchdog starts fed (``Axis::apply_config``).
+  IDLE, ``is_calibrated = motor.config.pre_calibrated``, ``is_ready`` false even with
+  ``encoder.config.pre_calibrated`` saved (``encoder.cpp`` ``Encoder::apply_config`` makes
+  only hall, sin/cos and ACIM set-ups ready at boot; an incremental encoder is ready only
+  after an offset calibration, or at the index, ``enc_index_cb``), the incremental count
+  restarts at 0 wherever the rotor is (``Encoder::setup`` starts the timer counter afresh),
+  the watchdog starts fed (``Axis::apply_config``).
 - watchdog (``axis.cpp`` ``Axis::watchdog_feed`` / ``watchdog_check``, ``main.cpp``
   ``control_loop_cb``): a feed loads the timer with the ``config.watchdog_timeout`` of that
   moment (no setter: writing the timeout does not reload it); once
   ``config.enable_watchdog`` is true it is checked in every state; expiry sets
   ``AXIS_ERROR_WATCHDOG_TIMER_EXPIRED`` and disarms the motor (closed loop or a calibration
   ends, IDLE).  An axis error present also disarms the motor (``Axis::do_checks``).
-- kept from the earlier emulator, not checked against the firmware: a closed-loop request with
-  a motor, encoder or controller error present is refused; an injected error idles the axis;
+- kept from the earlier emulator, not checked against the firmware: an injected error idles
+  the axis;
   every property access costs ``latency_s``; fibre objects are sealed (unknown attributes
   cannot be set, read-only ones raise); after :meth:`EmulatedBoard.unplug` the handle raises
   ``ObjectLostError`` forever; :meth:`EmulatedBoard.stick_link` makes every access block
@@ -87,7 +104,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import odrive
 from odrive import enums
@@ -98,9 +115,8 @@ from doggo_policy import contract
 #: The exception a dead fibre object raises on access (``fibre.libfibre.ObjectLostError``).
 ObjectLostError: type[Exception] = odrive.fibre.ObjectLostError
 
-#: The emulated hardware: T-motor MN5212 (11 pole pairs), AS5047P in ABI mode (2000 CPR).
+#: The emulated hardware: T-motor MN5212 (11 pole pairs; AS5047P in ABI mode, 2000 CPR).
 POLE_PAIRS = 11
-ENCODER_CPR = 2000
 #: ``axis.cpp`` ``run_idle_loop``: requested_state is polled every ``osDelay(1)``.
 STATE_PICKUP_S = 0.001
 #: ``encoder.cpp`` ``run_offset_calibration``: ``start_lock_duration``.
@@ -115,7 +131,16 @@ CLOSED = enums.AXIS_STATE_CLOSED_LOOP_CONTROL
 OFFSET_CAL = enums.AXIS_STATE_ENCODER_OFFSET_CALIBRATION
 MOTOR_CAL = enums.AXIS_STATE_MOTOR_CALIBRATION
 FULL_CAL = enums.AXIS_STATE_FULL_CALIBRATION_SEQUENCE
-_ARMED_STATES = (CLOSED, OFFSET_CAL, MOTOR_CAL)
+STARTUP = enums.AXIS_STATE_STARTUP_SEQUENCE
+INDEX_SEARCH = enums.AXIS_STATE_ENCODER_INDEX_SEARCH
+HOMING = enums.AXIS_STATE_HOMING
+_ARMED_STATES = (CLOSED, OFFSET_CAL, MOTOR_CAL, INDEX_SEARCH)
+#: ``axis.cpp`` ``Axis::default_calibration``: the lock-in spin of the index search
+#: (10 A, 20 rad/s^2 up to 40 rad/s electrical, ends after 100 electrical turns).
+LOCKIN_CURRENT_A = 10.0
+LOCKIN_ACCEL = 20.0
+LOCKIN_VEL = 40.0
+LOCKIN_DISTANCE = 100.0 * 2.0 * math.pi
 _WATCHDOG = enums.AXIS_ERROR_WATCHDOG_TIMER_EXPIRED
 
 
@@ -240,7 +265,14 @@ class AxisCfg:
 
     enable_watchdog: bool = False
     watchdog_timeout: float = 0.0
+    startup_motor_calibration: bool = False
+    startup_encoder_index_search: bool = False
+    startup_encoder_offset_calibration: bool = False
     startup_closed_loop_control: bool = False
+    startup_homing: bool = False
+    enable_step_dir: bool = False
+    step_dir_always_on: bool = False
+    enable_sensorless_mode: bool = False
 
 
 @dataclass
@@ -253,6 +285,7 @@ class BoardCfg:
 
 
 _SECTIONS = ("motor", "encoder", "controller", "config")
+_SECTION_TYPES = (MotorCfg, EncoderCfg, ControllerCfg)
 
 
 @dataclass
@@ -265,6 +298,7 @@ class _Scan:
     duration: float  #: [s] one scan direction
     phase: int = 0  #: 0 lock, 1 forward scan, 2 backward scan
     init_count: float = 0.0
+    current_a: float | None = None  #: None: ``motor.config.calibration_current``
 
     def target(self, t: float) -> float:
         """Rotor angle [turns] the open-loop field holds at time ``t``."""
@@ -273,6 +307,25 @@ class _Scan:
             return self.p_lock
         s = min(s, 2.0 * self.duration)
         return self.p_lock + self.speed * (s if s <= self.duration else 2.0 * self.duration - s)
+
+
+@dataclass
+class _Spin:
+    """A lock-in spin (``axis.cpp`` ``Axis::run_lockin_spin``): phase ramped at ``accel``."""
+
+    t0: float
+    p0: float  #: rotor position [turns] at the start
+    accel: float  #: [turns/s^2], signed by the wiring
+    vel: float  #: [turns/s] top speed, signed by the wiring
+    current_a: float = LOCKIN_CURRENT_A
+
+    def target(self, t: float) -> float:
+        """Rotor angle [turns] the open-loop field holds at time ``t``."""
+        s = max(0.0, t - self.t0)
+        ramp = self.vel / self.accel
+        if s <= ramp:
+            return self.p0 + 0.5 * self.accel * s * s
+        return self.p0 + 0.5 * self.vel * ramp + self.vel * (s - ramp)
 
 
 @dataclass
@@ -292,7 +345,7 @@ class _AxisSim:
     request_t: float = 0.0
     chain: list[int] = field(default_factory=list)
     state_end: float | None = None
-    scan: _Scan | None = None
+    scan: _Scan | _Spin | None = None
     error: int = 0
     motor_error: int = 0
     encoder_error: int = 0
@@ -328,9 +381,9 @@ def _wrap_pm_pi(x: float) -> float:
 class EmulatedBoard:
     """One emulated ODrive V3.5 (firmware 0.5.x) with two axes.
 
-    ``calibrated``: the stored configuration is that of a board whose motors were calibrated
-    and saved (``motor.config.pre_calibrated``, ``encoder.config.direction`` = the wiring,
-    11 pole pairs, 2000 CPR, Kt 8.27/KV); false: firmware defaults.  ``encoder_ready``: an
+    ``calibrated``: the stored configuration is what ``odrive_setup --apply --calibrate``
+    leaves (its ``plan()``, ``motor.config.pre_calibrated``, ``encoder.config.direction`` =
+    the wiring); false: firmware defaults.  ``encoder_ready``: an
     offset calibration already ran in this power cycle (a host restart without a reboot);
     false: just powered up.  ``wiring``: per axis, +1 or -1 (phase order vs encoder).
     """
@@ -363,12 +416,7 @@ class EmulatedBoard:
         self.config = BoardCfg()
         self.brake_armed = False
         if calibrated:
-            for ax in self.axes:
-                ax.motor.pre_calibrated = True
-                ax.motor.pole_pairs = POLE_PAIRS
-                ax.motor.torque_constant = contract.MOTOR_TORQUE_CONSTANT_NM_PER_A
-                ax.encoder.cpr = ENCODER_CPR
-                ax.encoder.direction = ax.wiring
+            self._set_up()
         self.saved = self._config_copy()
         self._t = clock()
         self._boot(first=True)
@@ -377,6 +425,26 @@ class EmulatedBoard:
         self._handle: EmulatedODrive | None = None
 
     # ------------------------------------------------------------------ configuration
+    def _set_up(self) -> None:
+        """What ``odrive_setup --apply --calibrate`` stores: its plan, the motor calibrated
+        (``motor.config.pre_calibrated``) and the direction its offset calibration found."""
+        from doggo_hw.odrive_setup import plan
+
+        for path, value in plan().items():
+            *parents, leaf = path.split(".")
+            obj: Any = self
+            for part in parents:
+                if part.startswith("axis"):
+                    obj = self.axes[int(part[-1])]
+                elif not (part == "config" and isinstance(obj, _SECTION_TYPES)):
+                    obj = getattr(obj, part)  # motor.config is the _AxisSim's motor section
+            if not hasattr(obj, leaf):
+                raise AttributeError(f"the emulated board has no {path}")
+            setattr(obj, leaf, type(getattr(obj, leaf))(value))
+        for ax in self.axes:
+            ax.motor.pre_calibrated = True
+            ax.encoder.direction = ax.wiring
+
     def _config_copy(self) -> dict[str, Any]:
         return {
             "board": copy.deepcopy(self.config),
@@ -402,6 +470,8 @@ class EmulatedBoard:
                 ax.origin += ax.pos
                 ax.pos = 0.0
             ax.input_pos = ax.pos_setpoint = ax.pos
+            ax.chain = self._task_chain(ax, STARTUP)  # axis.hpp: requested at boot
+            self._enter(ax, now)
 
     def _write_config(self, ax: _AxisSim, section: str, attr: str, value: Any) -> None:
         """A configuration write, with the firmware's custom setters."""
@@ -446,7 +516,9 @@ class EmulatedBoard:
         closed = ax.current_state == CLOSED
         lim = ax.motor.current_lim
         if ax.scan is not None:
-            armed, target, lim = True, ax.scan.target(t), ax.motor.calibration_current
+            scan_a = ax.scan.current_a
+            lim = ax.motor.calibration_current if scan_a is None else scan_a
+            armed, target = True, ax.scan.target(t)
         elif closed:
             self._filter(ax, t)
             armed, target = True, ax.pos_setpoint
@@ -488,13 +560,31 @@ class EmulatedBoard:
     def _pickup(self, ax: _AxisSim, t: float) -> None:
         """``axis.cpp`` ``run_state_machine_loop``: load the task chain of the request."""
         req, ax.request = ax.request, None
-        if req == FULL_CAL:
-            chain = [MOTOR_CAL, OFFSET_CAL, IDLE]  # no index (use_index adds INDEX_SEARCH)
-        else:
-            chain = [req, IDLE]
         ax.error &= ~enums.AXIS_ERROR_INVALID_STATE
-        ax.chain = chain
+        ax.chain = self._task_chain(ax, cast(int, req))  # picked up only while a request is set
         self._enter(ax, t)
+
+    @staticmethod
+    def _task_chain(ax: _AxisSim, req: int) -> list[int]:
+        """``axis.cpp`` ``run_state_machine_loop``: the states a request runs, in order.
+
+        STARTUP_SEQUENCE (requested at boot, ``axis.hpp`` ``requested_state_``) runs the
+        ``config.startup_*`` states; FULL_CALIBRATION_SEQUENCE adds the index search when
+        ``encoder.config.use_index`` is set (the hall polarity step is not emulated).
+        """
+        cfg, use_index = ax.config, ax.encoder.use_index
+        if req == STARTUP:
+            steps = (
+                (cfg.startup_motor_calibration, MOTOR_CAL),
+                (cfg.startup_encoder_index_search and use_index, INDEX_SEARCH),
+                (cfg.startup_encoder_offset_calibration, OFFSET_CAL),
+                (cfg.startup_homing, HOMING),
+                (cfg.startup_closed_loop_control, CLOSED),
+            )
+            return [state for on, state in steps if on] + [IDLE]
+        if req == FULL_CAL:
+            return [MOTOR_CAL, *([INDEX_SEARCH] if use_index else []), OFFSET_CAL, IDLE]
+        return [req, IDLE]
 
     def _fail(self, ax: _AxisSim, invalid: bool = False) -> None:
         """A state failed: the chain is dropped and the axis goes IDLE."""
@@ -520,12 +610,14 @@ class EmulatedBoard:
             ax.chain = []
         elif state == CLOSED:
             self._enter_closed_loop(ax, t)
-        elif not ax.is_calibrated and state == OFFSET_CAL:
+        elif not ax.is_calibrated and state in (OFFSET_CAL, INDEX_SEARCH):
             self._fail(ax, invalid=True)
         elif not self._arm_motor(ax):
             self._fail(ax)
         elif state == MOTOR_CAL:
             ax.state_end = t + MOTOR_CALIBRATION_S
+        elif state == INDEX_SEARCH:
+            self._start_index_search(ax, t)
         else:
             self._start_scan(ax, t)
 
@@ -537,6 +629,11 @@ class EmulatedBoard:
         return ax.error == 0
 
     def _enter_closed_loop(self, ax: _AxisSim, t: float) -> None:
+        """``axis.cpp``: refused (INVALID_STATE) only without ``motor.is_calibrated`` or with
+        ``encoder.config.direction`` 0; a motor, encoder or controller error left from before
+        does not stop it (``Motor::arm`` does not look at them); an axis error disarms it at
+        once (``main.cpp`` ``control_loop_cb``: ``Axis::do_checks`` is ``check_for_errors``,
+        the axis's own error word only)."""
         if not ax.is_calibrated or ax.encoder.direction == 0:
             self._fail(ax, invalid=True)
             return
@@ -544,11 +641,23 @@ class EmulatedBoard:
         ax.input_pos = ax.pos_setpoint = ax.pos
         ax.vel_setpoint = 0.0
         ax.motor_direction = ax.encoder.direction
-        if not self._arm_motor(ax) or ax.any_error():
+        if not self._arm_motor(ax):
             self._fail(ax)
         elif not ax.is_ready:
             ax.motor_error |= enums.MOTOR_ERROR_UNKNOWN_PHASE_ESTIMATE
             self._fail(ax)
+
+    def _start_index_search(self, ax: _AxisSim, t: float) -> None:
+        """``encoder.cpp`` ``Encoder::run_index_search``: sets ``use_index``, clears
+        ``index_found`` and spins the rotor open loop (``Axis::default_calibration``); with no
+        index pulse it ends, successfully, after the lock-in's finish distance."""
+        ax.encoder.use_index = True
+        ax.index_found = False
+        per_rad = 1.0 / (2.0 * math.pi * POLE_PAIRS)  # rotor turns per electrical rad
+        sign = ax.wiring * per_rad
+        ax.scan = _Spin(t0=t, p0=ax.pos, accel=sign * LOCKIN_ACCEL, vel=sign * LOCKIN_VEL)
+        ramp = LOCKIN_VEL / LOCKIN_ACCEL
+        ax.state_end = t + ramp + (LOCKIN_DISTANCE - 0.5 * LOCKIN_VEL * ramp) / LOCKIN_VEL
 
     def _start_scan(self, ax: _AxisSim, t: float) -> None:
         enc = ax.encoder
@@ -571,7 +680,10 @@ class EmulatedBoard:
             ax.is_calibrated = True  # motor.cpp Motor::run_calibration
             self._done(ax, t)
             return
-        scan = ax.scan
+        if ax.current_state == INDEX_SEARCH:  # finish_on_distance; the index never came
+            self._done(ax, t)
+            return
+        scan = cast(_Scan, ax.scan)  # the offset scan: the other timed states returned above
         count = ax.pos * ax.encoder.cpr
         scan.phase += 1
         if scan.phase == 1:  # end of the lock: scan forward
@@ -771,6 +883,12 @@ class _Child:
 
 class _Node:
     """Base of every emulated remote object (sealed like fibre's RemoteObject)."""
+
+    # Set through object.__setattr__ (the node is sealed); declared here for the type checker.
+    # ``_axis`` is None only on the board-level nodes, which never index ``_board.axes``.
+    _board: EmulatedBoard
+    _gen: int
+    _axis: int
 
     def __init__(self, board: EmulatedBoard, gen: int, axis: int | None = None) -> None:
         object.__setattr__(self, "_board", board)

@@ -6,8 +6,14 @@ errors, achieved cycle rate, age of the last completed cycle: a board whose work
 in a USB read is ERROR however healthy its last state was).  Subscribes ``/joint_commands``
 (sensor_msgs/JointState position targets by name: a message missing a contract joint or
 holding a non-finite position is rejected whole; values are clamped to the contract limits).
-Service ``~/clear_errors`` (std_srvs/Trigger) clears the errors of faulted boards and re-arms
-them; it waits up to 2 s for the boards in its own callback group, so with the node's
+``/odrive_node/ready`` (std_msgs/Bool, transient local, ``contract.ODRIVE_READY_TOPIC``): true
+while every board is armed (ACTIVE or HOLD) and healthy; published on every change and every
+``ready_period_s`` (0.5 s); ``bench_node``'s interlock waits for it.  ``/rig/stop``
+(std_msgs/Bool, ``contract.STOP_TOPIC``): true makes every armed board hold its measured pose,
+ignoring commands (``ODriveBridge.set_stopped``), and ``ready`` false; false releases.
+Service ``~/clear_errors`` (std_srvs/Trigger) clears the errors of faulted boards and runs
+their start-up again (``odrive_bridge``); a board whose joint zero is lost (rebooted after
+arming) stays FAULT until the robot is re-homed and the node restarted; it waits up to 2 s for the boards in its own callback group, so with the node's
 multi-threaded executor (:func:`make_executor`) ``/joint_states`` keeps publishing.  Boards not found within ``discovery_timeout_s`` are named in a warning (what to check:
 USB, udev rule, the serials in the config), repeated while they stay missing; the search goes
 on in the background.
@@ -39,6 +45,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from doggo_hw.odrive_bridge import BoardState, BoardStatus, Finder, ODriveBridge, usb_finder
@@ -48,6 +55,7 @@ from doggo_policy import contract
 from doggo_policy.ros_util import (
     CONTROL_QOS,
     ERROR,
+    LATCHED_QOS,
     OK,
     WARN,
     diagnostic_status,
@@ -134,6 +142,7 @@ class ODriveNode(Node):
         self.declare_parameter("emulate", False)
         self.declare_parameter("emulate_latency_s", 0.0003)
         self.declare_parameter("diagnostics_rate_hz", 1.0)
+        self.declare_parameter("ready_period_s", 0.5)
         path = self.get_parameter("config").value or str(default_config_path())
         self.config: ODriveConfig = load_config(path)
         self.rig: EmulatedRig | None = None
@@ -178,6 +187,12 @@ class ODriveNode(Node):
         diag_rate = float(self.get_parameter("diagnostics_rate_hz").value)
         self.create_timer(1.0 / diag_rate, self._publish_diagnostics)
         self.create_timer(0.5, self._report_missing)
+        self.ready_pub = self.create_publisher(Bool, contract.ODRIVE_READY_TOPIC, LATCHED_QOS)
+        self._ready: bool | None = None
+        self._ready_sent = -math.inf
+        self._ready_period_s = float(self.get_parameter("ready_period_s").value)
+        self.create_timer(0.05, self._publish_ready)
+        self.create_subscription(Bool, contract.STOP_TOPIC, self._on_rig_stop, CONTROL_QOS)
         self._legs = {
             s: sorted({a.joint.rsplit("_", 1)[0] for a in axes})
             for s, axes in self.config.boards().items()
@@ -211,6 +226,27 @@ class ODriveNode(Node):
             )
         )
         publish_diagnostics(self, self.diag_pub, statuses)
+
+    def boards_ready(self) -> bool:
+        """Every board armed (ACTIVE or HOLD) and healthy, and no rig stop: what the bench
+        may move on."""
+        armed = (BoardState.ACTIVE, BoardState.HOLD)
+        ok = all(st.state in armed and st.healthy for st in self.bridge.status())
+        return ok and not self.bridge.stopped
+
+    def _on_rig_stop(self, msg: Bool) -> None:
+        if msg.data and not self.bridge.stopped:
+            self.get_logger().error(f"{contract.STOP_TOPIC}: STOP, boards hold their pose")
+        self.bridge.set_stopped(msg.data)
+
+    def _publish_ready(self) -> None:
+        """``/odrive_node/ready`` on every change and every ``ready_period_s``."""
+        ready, now = self.boards_ready(), time.monotonic()
+        if ready != self._ready or now - self._ready_sent >= self._ready_period_s:
+            if self._ready is not None and ready != self._ready:
+                self.get_logger().info(f"{contract.ODRIVE_READY_TOPIC}: {ready}")
+            self.ready_pub.publish(Bool(data=ready))
+            self._ready, self._ready_sent = ready, now
 
     def _report_missing(self) -> None:
         """Warn about boards not found (after one discovery attempt) and when that changes."""

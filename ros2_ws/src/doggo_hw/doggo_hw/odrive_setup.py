@@ -26,8 +26,16 @@ the true resistance lets regenerated current into the supply, above it heats the
 more than needed.  ``--no-brake-resistor`` for a board with no resistor connected (enabling
 it without one can break the power supply).
 
+Flags: every flag the rig depends on is written off and read back
+(``odrive_config.RIG_FLAGS``): a leftover ``encoder.config.use_index`` would add an index
+search (the rotor spins 100 electrical turns) to the full calibration and make its offset
+calibration fail with ``ENCODER_ERROR_INDEX_NOT_FOUND_YET``; a ``startup_*`` flag would run its
+state at every boot (fw-v0.5.4 ``axis.cpp`` ``run_state_machine_loop``).  Every written value
+is read back before the calibration; a difference is exit code 5 and nothing is saved.
+
 Exit codes: 0 done (or dry run), 1 board not found, 2 calibration failed, 3
-``save_configuration`` refused (an axis is armed), 4 board lost during the set-up.
+``save_configuration`` refused (an axis is armed), 4 board lost during the set-up, 5 a value
+read back differs from the one written.
 
 Values: T-motor MN5212 (11 pole pairs, KV 340), AS5047P in ABI mode (2000 counts per motor
 turn), and the controller settings of ``doggo_policy.actuator.ODRIVE`` (the same values the
@@ -43,7 +51,11 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from doggo_hw.odrive_config import CALIB_SCAN_DISTANCE_RAD, POLE_PAIRS
+from doggo_hw.odrive_config import (
+    CALIB_SCAN_DISTANCE_RAD,
+    expected_axis_settings,
+    setting_matches,
+)
 from doggo_policy.actuator import CONTROL_MODE_POSITION_CONTROL, ODRIVE
 
 CALIBRATION_CURRENT_A = 10.0
@@ -51,7 +63,7 @@ CALIBRATION_CURRENT_A = 10.0
 AXIS_STATE_UNDEFINED = 0
 AXIS_STATE_IDLE = 1
 AXIS_STATE_FULL_CALIBRATION_SEQUENCE = 3
-EXIT_NOT_FOUND, EXIT_CALIBRATION, EXIT_SAVE_REFUSED, EXIT_LOST = 1, 2, 3, 4
+EXIT_NOT_FOUND, EXIT_CALIBRATION, EXIT_SAVE_REFUSED, EXIT_LOST, EXIT_READBACK = 1, 2, 3, 4, 5
 
 
 def plan(brake_resistance: float | None = None, brake_resistor: bool = True) -> dict[str, Any]:
@@ -63,28 +75,22 @@ def plan(brake_resistance: float | None = None, brake_resistor: bool = True) -> 
     for axis in ("axis0", "axis1"):
         settings.update(
             {
-                f"{axis}.motor.config.pole_pairs": POLE_PAIRS,
-                f"{axis}.motor.config.torque_constant": ODRIVE.torque_constant_nm_per_a,
                 f"{axis}.motor.config.current_lim": ODRIVE.current_limit_a,
                 f"{axis}.motor.config.calibration_current": CALIBRATION_CURRENT_A,
                 f"{axis}.motor.config.motor_type": 0,  # MOTOR_TYPE_HIGH_CURRENT
-                f"{axis}.encoder.config.cpr": ODRIVE.encoder_cpr,
                 f"{axis}.encoder.config.bandwidth": ODRIVE.encoder_bandwidth,
                 f"{axis}.encoder.config.mode": 0,  # ENCODER_MODE_INCREMENTAL (ABI)
                 f"{axis}.encoder.config.calib_scan_distance": CALIB_SCAN_DISTANCE_RAD,
                 f"{axis}.controller.config.control_mode": CONTROL_MODE_POSITION_CONTROL,
                 f"{axis}.controller.config.input_mode": ODRIVE.input_mode,
                 f"{axis}.controller.config.input_filter_bandwidth": ODRIVE.input_filter_bandwidth,
-                f"{axis}.controller.config.vel_limit": ODRIVE.vel_limit,
-                # 0.5.x units: pos_gain (turn/s)/turn, vel_gain N·m/(turn/s),
-                # vel_integrator_gain N·m/((turn/s)·s) (doggo_policy.actuator)
-                f"{axis}.controller.config.pos_gain": ODRIVE.pos_gain,
-                f"{axis}.controller.config.vel_gain": ODRIVE.vel_gain,
-                f"{axis}.controller.config.vel_integrator_gain": ODRIVE.vel_integrator_gain,
                 f"{axis}.config.enable_watchdog": False,  # the bridge arms it at start-up
-                f"{axis}.config.startup_closed_loop_control": False,
             }
         )
+        # pole pairs, Kt, CPR, vel_limit, the gains (0.5.x units: pos_gain (turn/s)/turn,
+        # vel_gain N·m/(turn/s), vel_integrator_gain N·m/((turn/s)·s)) and every flag
+        # (use_index, startup_*, step/dir, sensorless) off: what the bridge checks
+        settings.update({f"{axis}.{k}": v for k, v in expected_axis_settings().items()})
     return settings
 
 
@@ -99,6 +105,22 @@ def apply(odrv: Any, settings: dict[str, Any]) -> None:
     """Write settings to a connected board (any object with the 0.5.x attribute tree)."""
     for path, value in settings.items():
         _set(odrv, path, value)
+
+
+def _get(obj: Any, path: str) -> Any:
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def verify(odrv: Any, settings: dict[str, Any]) -> list[str]:
+    """Read every setting back; one line per value the board does not hold."""
+    wrong = []
+    for path, value in settings.items():
+        got = _get(odrv, path)
+        if not setting_matches(got, value):
+            wrong.append(f"{path} = {got!r}, wrote {value!r}")
+    return wrong
 
 
 def wait_idle(axes: Sequence[Any], timeout_s: float, poll_s: float = 0.1) -> bool:
@@ -212,6 +234,11 @@ def main(argv: list[str] | None = None, finder: Any = None) -> int:
         return _fail(EXIT_NOT_FOUND, f"no board with serial {args.serial} within {args.timeout} s")
     try:
         apply(odrv, settings)
+        wrong = verify(odrv, settings)
+        if wrong:
+            return _fail(
+                EXIT_READBACK, "read-back differs: " + "; ".join(wrong) + "; nothing saved"
+            )
         why = calibrate(odrv, args.calibration_timeout) if args.calibrate else ""
         if why:
             return _fail(EXIT_CALIBRATION, f"{why}; nothing saved")

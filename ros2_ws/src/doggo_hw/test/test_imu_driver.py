@@ -17,14 +17,14 @@ G = reg.STANDARD_GRAVITY
 
 
 def make(emu: Mpu9250Emulator, **cfg: object) -> Mpu9250:
-    driver = Mpu9250(emu, Mpu9250Config(**cfg), sleep=emu.advance)  # type: ignore[arg-type]
+    driver = Mpu9250(emu, Mpu9250Config(**cfg), sleep=emu.advance)  # type: ignore[arg-type]  # cfg: Mpu9250Config fields
     driver.initialize()
     return driver
 
 
 def constant_motion(rpy: tuple[float, float, float], omega: tuple[float, float, float]):
     q = tuple(quat_from_rpy(*rpy))
-    return lambda _t: MotionState(q, omega, (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+    return lambda _t: MotionState(q, omega, (0.0, 0.0, 0.0))  # type: ignore[arg-type]  # q: a 4-tuple
 
 
 # --- initialisation --------------------------------------------------------------------------

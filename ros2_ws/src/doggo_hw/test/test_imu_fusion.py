@@ -82,7 +82,7 @@ def test_fusion_converges_to_a_held_tilt() -> None:
 
 def test_fusion_tracks_motion_after_bias_removal() -> None:
     bias = np.array([0.03, -0.02, 0.01])  # rad/s: would drift the tilt if not removed
-    errors = SensorErrors(gyro_bias=tuple(bias), **NOISY)  # type: ignore[arg-type]
+    errors = SensorErrors(gyro_bias=tuple(bias), **NOISY)  # type: ignore[arg-type]  # NOISY: float fields
     emu = Mpu9250Emulator(still(), errors=errors, seed=2)
     driver = driver_for(emu)
     est = GyroBiasEstimator(200)
@@ -123,7 +123,7 @@ def test_bias_estimation_refuses_motion() -> None:
 
 def test_bias_estimation_refuses_steady_turning() -> None:
     q = tuple(quat_from_rpy(0.0, 0.0, 0.0))
-    emu = Mpu9250Emulator(lambda _t: MotionState(q, (0.0, 0.0, 0.5), (0.0, 0.0, 0.0)))  # type: ignore[arg-type]
+    emu = Mpu9250Emulator(lambda _t: MotionState(q, (0.0, 0.0, 0.5), (0.0, 0.0, 0.0)))  # type: ignore[arg-type]  # q: a 4-tuple
     driver = driver_for(emu)
     est = GyroBiasEstimator(20)
     for _ in range(20):
@@ -167,7 +167,7 @@ def test_calibration_routine_recovers_injected_errors() -> None:
         accel_scale=(0.97, 1.03, 1.0),
         hard_iron=(-15e-6, 5e-6, 9e-6),
         soft_iron=((0.9, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.15)),
-        **NOISY,  # type: ignore[arg-type]
+        **NOISY,  # type: ignore[arg-type]  # float fields
     )
     emu = Mpu9250Emulator(tumble(), errors=errors, seed=4)
     driver = driver_for(emu, use_mag=True)

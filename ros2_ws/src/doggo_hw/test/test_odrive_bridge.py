@@ -24,6 +24,7 @@ from doggo_hw.odrive_bridge import (
 from doggo_hw.odrive_config import (
     ODriveConfig,
     default_config_path,
+    expected_axis_settings,
     joint_to_motor_turns,
     parse_config,
 )
@@ -40,12 +41,14 @@ FAST = {
     "reconnect_period_s": 0.05,
     "arm_timeout_s": 0.3,
     "error_check_period_s": 0.1,
+    "rearm_ramp_s": 0.01,  # re-arms follow at once here; test_odrive_rearm_ramp.py ramps
 }
 #: The start-up calibration tests wait 3 s in the bridge's feeding loop: a longer watchdog, as
 #: the emulated firmware shares this (loaded) machine's CPU with the bridge.
 CALIBRATION_WATCHDOG_S = 1.0
 IDLE = enums.AXIS_STATE_IDLE
 CLOSED = enums.AXIS_STATE_CLOSED_LOOP_CONTROL
+OFFSET_CAL = enums.AXIS_STATE_ENCODER_OFFSET_CALIBRATION
 PICKUP = 0.003  #: > the emulated firmware's 1 ms pickup of requested_state
 
 
@@ -468,17 +471,95 @@ def test_emulated_offset_calibration_follows_firmware() -> None:
 def test_emulated_brake_resistor_must_be_armed() -> None:
     """motor.cpp Motor::arm: enabled but not armed -> BRAKE_RESISTOR_DISARMED;
     main.cpp ODrive::clear_errors arms it."""
-    board = EmulatedBoard("2", encoder_ready=True)
+    clock = FakeClock()
+    board = EmulatedBoard("2", clock=clock)
+    board.handle().config.enable_brake_resistor = False
+    with pytest.raises(ObjectLostError):
+        board.handle().save_configuration()  # boots with the resistor disabled
+    clock.t += 1.0
     h = board.handle()
+    h.axis0.requested_state = enums.AXIS_STATE_ENCODER_OFFSET_CALIBRATION
+    clock.t += 3.1  # lock and scan: the encoder is ready
+    assert h.axis0.encoder.is_ready and h.axis0.current_state == IDLE
     h.config.enable_brake_resistor = True
     h.axis0.requested_state = CLOSED
-    time.sleep(PICKUP)
+    clock.t += PICKUP
     assert h.axis0.current_state == IDLE
     assert h.axis0.motor.error == enums.MOTOR_ERROR_BRAKE_RESISTOR_DISARMED
     h.clear_errors()
     h.axis0.requested_state = CLOSED
-    time.sleep(PICKUP)
+    clock.t += PICKUP
     assert h.axis0.current_state == CLOSED
+
+
+def test_emulated_reboot_loses_count_and_readiness() -> None:
+    """fw-v0.5.4 encoder.cpp Encoder::apply_config: an incremental encoder is not ready at
+    boot even if pre_calibrated was saved; its count restarts at 0 wherever the rotor is."""
+    clock = FakeClock()
+    board = EmulatedBoard("3", clock=clock, encoder_ready=True)
+    board.saved["axes"][0]["encoder"].pre_calibrated = True  # cannot make it ready at boot
+    h = board.handle()
+    h.axis0.requested_state = CLOSED
+    clock.t += PICKUP
+    h.axis0.controller.input_pos = 0.2
+    clock.t += 1.0
+    assert h.axis0.encoder.pos_estimate == pytest.approx(0.2, abs=1e-3)
+    board.reboot()
+    clock.t += 1.0
+    fresh = board.handle().axis0
+    assert not fresh.encoder.is_ready and fresh.current_state == IDLE
+    assert fresh.encoder.pos_estimate == pytest.approx(0.0, abs=1e-3)
+    assert board.snapshot(0)["pos"] + board.axes[0].origin == pytest.approx(0.2, abs=1e-3)
+
+
+def test_emulated_use_index_adds_index_search_and_fails_offset_calibration() -> None:
+    """axis.cpp run_state_machine_loop: use_index adds ENCODER_INDEX_SEARCH to the full
+    calibration; without an index pulse the lock-in spin ends by distance (axis.cpp
+    default_calibration: 100 electrical turns), then encoder.cpp run_offset_calibration fails
+    with ENCODER_ERROR_INDEX_NOT_FOUND_YET."""
+    clock = FakeClock()
+    board = EmulatedBoard("4", clock=clock, calibrated=False)
+    h = board.handle()
+    h.axis0.encoder.config.use_index = True
+    h.axis0.requested_state = enums.AXIS_STATE_FULL_CALIBRATION_SEQUENCE
+    clock.t += PICKUP + 4.3  # motor calibration (4.25 s)
+    assert h.axis0.current_state == enums.AXIS_STATE_ENCODER_INDEX_SEARCH
+    clock.t += 16.0  # 2 s ramp to 40 rad/s, 14.7 s at 40 rad/s
+    assert h.axis0.current_state == enums.AXIS_STATE_ENCODER_INDEX_SEARCH
+    clock.t += 1.0
+    assert h.axis0.current_state == IDLE
+    assert h.axis0.encoder.error == enums.ENCODER_ERROR_INDEX_NOT_FOUND_YET
+    assert h.axis0.encoder.pos_estimate == pytest.approx(100 / 11, rel=0.02)  # it spun
+    assert enums.AXIS_STATE_ENCODER_OFFSET_CALIBRATION in board.snapshot(0)["state_log"]
+
+
+def test_emulated_closed_loop_checks_only_the_axis_error() -> None:
+    """axis.cpp: closed loop needs motor.is_calibrated and a direction; a leftover motor error
+    does not stop it (Motor::arm); an axis error disarms it (main.cpp control_loop_cb)."""
+    clock = FakeClock()
+    board = EmulatedBoard("5", clock=clock, encoder_ready=True)
+    h = board.handle()
+    board.axes[0].motor_error = enums.MOTOR_ERROR_DRV_FAULT
+    board.axes[1].error = enums.AXIS_ERROR_ESTOP_REQUESTED
+    h.axis0.requested_state = CLOSED
+    h.axis1.requested_state = CLOSED
+    clock.t += PICKUP
+    assert [h.axis0.current_state, h.axis1.current_state] == [CLOSED, IDLE]
+
+
+def test_emulated_boot_runs_the_startup_flags() -> None:
+    """axis.hpp requested_state_ = STARTUP_SEQUENCE at boot; axis.cpp builds its chain from
+    config.startup_*: a saved startup_encoder_offset_calibration scans at every boot."""
+    clock = FakeClock()
+    board = EmulatedBoard("6", clock=clock)
+    board.saved["axes"][1]["config"].startup_encoder_offset_calibration = True
+    board.reboot()
+    clock.t += 0.6
+    h = board.handle()
+    assert h.axis1.current_state == enums.AXIS_STATE_ENCODER_OFFSET_CALIBRATION
+    assert h.axis0.current_state == IDLE
+    clock.t += 3.0
+    assert h.axis1.encoder.is_ready and not h.axis0.encoder.is_ready
 
 
 def test_power_up_runs_offset_calibration_then_arms(caplog) -> None:
@@ -603,3 +684,104 @@ def test_stuck_link_is_unhealthy_by_cycle_age(rig: Rig) -> None:
     wait_until(lambda: r.bridge.status()[2].healthy, 3.0, "back")
     r.command_for(0.3, TARGET)
     r.command_until(r.all_active, TARGET, "all active")
+
+
+# --------------------------------------------------------------------------------------------
+# Rig safety, round 2 (issue 31)
+# --------------------------------------------------------------------------------------------
+def test_reboot_mid_run_is_a_zero_lost_fault_not_a_calibration() -> None:
+    """Item 1: a board that reboots after arming restarts its count at 0 wherever the legs
+    are (encoder.cpp apply_config); the bridge must not run the offset scan under the
+    standing robot nor arm with that zero: FAULT until the node restarts."""
+    held = [0.4] * contract.NUM_JOINTS
+    r = Rig(make_config(watchdog_timeout_s=CALIBRATION_WATCHDOG_S))
+    r.bridge.start()
+    try:
+        wait_until(lambda: all(s == BoardState.HOLD for s in states(r.bridge)), 3.0, "armed")
+        r.command_until(r.all_active, held, "all active")
+        r.command_for(0.3, held)
+        assert r.bridge.feedback()[0] == pytest.approx(held, abs=0.01)
+        board = r.board(1)
+        logged = [len(board.snapshot(a)["state_log"]) for a in (0, 1)]
+        board.reboot()
+        r.command_for(0.2, held)
+        wait_until(lambda: board.available(), 2.0, "rebooted")
+        r.command_for(1.5, held)  # time to rediscover, and for a scan to start if it would
+        st = r.bridge.status()[1]
+        assert st.state == BoardState.FAULT, (st.state, st.reason)
+        assert "joint zero lost: re-home the robot" in st.reason
+        for a in (0, 1):
+            snap = board.snapshot(a)
+            assert snap["current_state"] == IDLE
+            assert OFFSET_CAL not in snap["state_log"][logged[a] :]
+        pos = r.bridge.feedback()[0]
+        assert all(math.isnan(p) for p in pos[2:4]), pos  # no joint angle from a lost zero
+        assert r.bridge.clear_errors()[r.serials[1]] == "fault"  # a person must re-home
+        assert "joint zero lost" in r.bridge.status()[1].reason
+        assert OFFSET_CAL not in board.snapshot(0)["state_log"][logged[0] :]
+        wait_until(lambda: r.axis_states(0) == [IDLE, IDLE], 3.0, "the others idle")
+    finally:
+        r.bridge.stop()
+
+
+def test_clear_after_a_fault_at_connect_runs_the_skipped_start_up() -> None:
+    """Item 2: errors at connect stop the start-up before configure / calibrate / directions;
+    clear_errors must run them: a just-powered board calibrates, then arms; a ready board
+    wired the other way arms with direction -1 and its watchdog on."""
+    load = 0.05  # N·m motor side, encoder frame: the published effort is 3 x 0.05 N·m
+    cfg = make_config(watchdog_timeout_s=CALIBRATION_WATCHDOG_S)
+    wiring = {cfg.axes[0].serial: (-1, -1)}
+    plant = lambda s, a: PDMotorPlant(load_torque_nm=load)  # noqa: E731
+    r = Rig(cfg, wiring=wiring, plant_factory=plant)
+    r.board(1).axes[0].is_ready = False  # board 1 was just powered up
+    for k in (0, 1):
+        r.board(k).inject_error(1, motor_error=enums.MOTOR_ERROR_DRV_FAULT)
+    r.bridge.start()
+    try:
+        wait_until(lambda: states(r.bridge)[:2] == [BoardState.FAULT] * 2, 3.0, "faults")
+        assert "errors present at connect" in r.bridge.status()[0].reason
+        r.bridge.clear_errors(timeout_s=0.1)
+        done = {BoardState.HOLD, BoardState.IDLE, BoardState.FAULT}
+        wait_until(lambda: set(states(r.bridge)[:2]) <= done, 8.0, "armed or faulted")
+        reasons = [s.reason for s in r.bridge.status()]
+        assert BoardState.FAULT not in states(r.bridge), reasons
+        assert OFFSET_CAL in r.board(1).snapshot(0)["state_log"]
+        r.command_until(r.all_active, TARGET, "all active")
+        for k in (0, 1):
+            for a in (0, 1):
+                snap = r.board(k).snapshot(a)
+                assert snap["enable_watchdog"] and snap["current_lim"] == cfg.current_limit_a
+        r.command_for(0.3, TARGET)
+        _, _, eff = r.bridge.feedback()
+        assert eff[:2] == pytest.approx([0.15, 0.15], abs=1e-3)
+    finally:
+        r.bridge.stop()
+
+
+@pytest.mark.parametrize(
+    ("path", "value"),
+    [
+        ("controller.config.pos_gain", 20.0),  # the firmware default (controller.hpp)
+        ("motor.config.pole_pairs", 7),
+        ("encoder.config.use_index", True),
+    ],
+)
+def test_settings_differing_from_the_project_are_a_named_fault(path: str, value: object) -> None:
+    """Item 4: the gains and constants are read back at connect; a board left with another
+    value faults, naming the setting, the board's value and the expected one."""
+    r = Rig(make_config())
+    board = r.board(3)
+    *parents, leaf = path.split(".")
+    section = getattr(board.axes[1], parents[0])
+    setattr(section, leaf, value)
+    expected = expected_axis_settings()[path]
+    r.bridge.start()
+    try:
+        wait_until(lambda: states(r.bridge)[3] == BoardState.FAULT, 3.0, "fault")
+        reason = r.bridge.status()[3].reason
+        assert f"axis1.{path} = {value!r} on the board, expected {expected!r}" in reason, reason
+        assert "axis0" not in reason
+        assert r.axis_states(3) == [IDLE, IDLE]
+        assert CLOSED not in board.snapshot(1)["state_log"]
+    finally:
+        r.bridge.stop()

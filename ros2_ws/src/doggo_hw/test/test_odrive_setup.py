@@ -137,3 +137,47 @@ def test_board_not_found_exits_1(capsys):
     argv = ["--serial", "DEF", "--apply", "--timeout", "0.2"]
     assert odrive_setup.main(argv, finder=rig.finder) == 1
     assert "no board with serial DEF" in capsys.readouterr().err
+
+
+def test_leftover_index_and_startup_flags_are_written_off(capsys):
+    """Item 3: a board left with use_index (the index search joins the full calibration, then
+    the offset calibration fails with INDEX_NOT_FOUND_YET) and startup flags set (run at every
+    boot): --apply --calibrate writes every rig flag off, reads it back, and calibrates."""
+    rig, board = _board(calibrated=False)
+    boot = ("startup_encoder_offset_calibration", "startup_closed_loop_control", "enable_step_dir")
+    for ax in board.axes:
+        ax.encoder.use_index = True
+        for flag in boot:
+            setattr(ax.config, flag, True)
+    argv = ["--serial", "abc", "--apply", "--calibrate", "--calibration-timeout", "3"]
+    assert odrive_setup.main(argv, finder=rig.finder) == 0, capsys.readouterr().err
+    assert board.reboots == 1
+    for a in board.saved["axes"]:
+        assert a["encoder"].use_index is False
+        for flag in boot:
+            assert getattr(a["config"], flag) is False, flag
+    for a in (0, 1):
+        assert enums.AXIS_STATE_ENCODER_INDEX_SEARCH not in board.snapshot(a)["state_log"]
+
+
+class _DeafConfig(types.SimpleNamespace):
+    """A config object that ignores writes of one attribute (a write the board did not take)."""
+
+    def __setattr__(self, key, value):
+        if key != "use_index":
+            super().__setattr__(key, value)
+
+
+def test_read_back_difference_exits_5_and_saves_nothing(capsys):
+    """Item 3: every written value is read back; a difference names it and saves nothing."""
+    tree = _tree()
+    tree.axis1.encoder.config = _DeafConfig(use_index=True)
+    tree.save_configuration = lambda: pytest.fail("saved")
+
+    def finder(serial, token):
+        return tree
+
+    assert odrive_setup.main(["--serial", "abc", "--apply"], finder=finder) == 5
+    err = capsys.readouterr().err
+    assert "axis1.encoder.config.use_index = True, wrote False" in err, err
+    assert "axis0" not in err

@@ -18,10 +18,18 @@ reports ERROR (fault present) or WARN (recovering) on /diagnostics.  It leaves s
 ``recover_periods`` consecutive healthy periods.  It also starts in safe hold.  Every command
 goes through ``contract.clamp_joint_targets`` (finite, inside limits).
 
+Start-up.  Until the policy runs for the first time the node logs what it waits for (every
+2 s, e.g. ``no /imu/data received yet``: imu_node publishes only after its gyro-bias
+estimate) and /diagnostics carries it as ``waiting_for``.  ``/balance/running``
+(std_msgs/Bool, transient local, ``contract.RUNNING_TOPIC``) is true while the policy runs
+(not in safe hold), published on every change and with every /diagnostics message:
+``tilt_monitor`` counts its warm-up from it and ``bench_node``'s interlock waits for it.
+
 Parameters (typed: a value of another type is refused).  Read-only, fixed at start (a
 ``ros2 param set`` is refused): ``policy`` (file, default the bundled one), ``rate_hz``,
-``lockstep``, ``diagnostics_period_s``, ``executor`` (``events``, the default: rclpy's C++
-EventsExecutor; ``single``: SingleThreadedExecutor).  Applied on set, validated (a bad value is
+``lockstep``, ``hold_pose`` (publish the nominal pose while the policy still runs and is
+checked: the held-joints run of a CG measurement), ``diagnostics_period_s``, ``executor``
+(``events``, the default: rclpy's C++ EventsExecutor; ``single``: SingleThreadedExecutor).  Applied on set, validated (a bad value is
 refused with the reason): ``max_tilt_deg``, ``stale_periods``, ``recover_periods``,
 ``wall_timeout_s`` (receive-age guard; 0 = ``stale_periods`` periods, or 1 s under sim time).
 """
@@ -43,6 +51,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool
 
 from doggo_policy import contract, observation, policy_file, ros_util
 
@@ -92,6 +101,12 @@ PARAMETERS = (
     ),
     ParameterSpec("lockstep", False, "one command per /joint_states message", read_only=True),
     ParameterSpec(
+        "hold_pose",
+        False,
+        "publish the nominal pose instead of the policy's targets (a CG run, joints held)",
+        read_only=True,
+    ),
+    ParameterSpec(
         "diagnostics_period_s", 1.0, "/diagnostics period [s]", read_only=True, check=_positive
     ),
     ParameterSpec(
@@ -130,6 +145,7 @@ class BalanceNode(Node):
         self.rate_hz = float(p("rate_hz").value)
         self.period_s = 1.0 / self.rate_hz
         self.lockstep = bool(p("lockstep").value)
+        self.hold_pose = bool(p("hold_pose").value)
         self._apply_parameters()
 
         torch.set_num_threads(1)  # a small MLP: one thread is faster and has less jitter
@@ -164,6 +180,8 @@ class BalanceNode(Node):
         self.cmd_pub = self.create_publisher(JointState, contract.topic("joint_commands"), qos)
         self._cmd_msg = JointState(name=list(contract.JOINT_NAMES))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
+        self.running_pub = self.create_publisher(Bool, contract.RUNNING_TOPIC, ros_util.LATCHED_QOS)
+        self.ran_once = False  #: the policy has run (left the start-up safe hold)
         self.create_subscription(Imu, contract.topic("imu"), self._on_imu, qos)
         self.create_subscription(JointState, contract.topic("joint_states"), self._on_joints, qos)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -175,6 +193,7 @@ class BalanceNode(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.create_timer(diag_period, self._publish_diagnostics, clock=steady)
+        self._publish_running()
         self.get_logger().info(
             f"policy {self.policy.path} loaded; {'lockstep' if self.lockstep else 'timer'} mode "
             f"at {self.rate_hz:g} Hz, stale after {self.limits.stale_after_s * 1e3:.0f} ms, "
@@ -321,14 +340,22 @@ class BalanceNode(Node):
                     self.in_hold = False
                     self.get_logger().info(
                         f"leaving safe hold after {self.healthy_count} healthy periods"
+                        + ("" if self.ran_once else ": policy running")
                     )
-        if self.in_hold or targets is None:
+                    self.ran_once = True
+        if not self.ran_once and fault is not None:
+            self.get_logger().info(f"waiting to run the policy: {fault}", throttle_duration_sec=2.0)
+        if self.in_hold or targets is None or self.hold_pose:
             command = list(contract.NOMINAL_POSITIONS)
         else:
             command = targets
         self._publish_command(stamp, contract.clamp_joint_targets(command))
         if was_hold != self.in_hold or (was_fault is None) != (self.fault is None):
             self._publish_diagnostics()
+
+    def _publish_running(self) -> None:
+        """``/balance/running``: true while the policy's targets are commanded."""
+        self.running_pub.publish(Bool(data=not self.in_hold))
 
     def _publish_command(self, stamp, positions: list[float]) -> None:
         # One message reused (publish serialises synchronously; rosidl constructors are slow).
@@ -367,6 +394,7 @@ class BalanceNode(Node):
         values = {
             "state": "HOLD" if self.in_hold else "RUN",
             "fault": self.fault or "",
+            "waiting_for": "" if self.ran_once else (self.fault or "recovery periods"),
             "last_fault": self.last_fault,
             "hold_entries": self.hold_entries,
             "commands": self.commands,
@@ -375,12 +403,14 @@ class BalanceNode(Node):
             "latency_p99_ms": f"{lat['p99']:.3f}",
             "latency_max_ms": f"{lat['max']:.3f}",
             "mode": "lockstep" if self.lockstep else "timer",
+            "hold_pose": self.hold_pose,
             "rate_hz": self.rate_hz,
             "policy": str(self.policy.path),
             "policy_config_sha256": self.policy.metadata.get("training_config_sha256", ""),
         }
         status = ros_util.diagnostic_status(f"{NODE_NAME}: policy", level, message, values)
         ros_util.publish_diagnostics(self, self.diag_pub, [status])
+        self._publish_running()
 
 
 def main(args: list[str] | None = None) -> int:

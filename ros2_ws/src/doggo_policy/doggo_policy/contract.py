@@ -198,6 +198,19 @@ TOPICS: dict[str, TopicSpec] = {
     ),
 }
 
+#: The rig's state topics (std_msgs/msg/Bool, transient local, republished every second):
+#: not in :data:`TOPICS`, which lists the measurement and command topics of the table above.
+#: ``balance`` publishes true while it runs the policy (not in safe hold); the hardware nodes
+#: publish whether they are ready (every ODrive board armed; the IMU's gyro bias estimated).
+RUNNING_TOPIC = "/balance/running"
+ODRIVE_READY_TOPIC = "/odrive_node/ready"
+IMU_READY_TOPIC = "/imu_node/ready"
+#: The rig's software stop (std_msgs/Bool, reliable, volatile, so ``ros2 topic pub`` reaches
+#: it): true stops the bench and makes every armed ODrive board hold its measured pose,
+#: ignoring commands; false releases (the boards ramp back to the commands, the bench waits
+#: for ``~/start``).
+STOP_TOPIC = "/rig/stop"
+
 
 def topic(key: str) -> str:
     """Return the topic name for a contract key such as ``"imu"``."""

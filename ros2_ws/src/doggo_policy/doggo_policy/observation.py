@@ -19,10 +19,10 @@ from doggo_policy.orientation import remove_yaw
 
 
 def build_observation(
-    positions: Sequence[float],
-    velocities: Sequence[float],
-    efforts: Sequence[float],
-    quaternion: Sequence[float],
+    positions: Sequence[float] | np.ndarray,
+    velocities: Sequence[float] | np.ndarray,
+    efforts: Sequence[float] | np.ndarray,
+    quaternion: Sequence[float] | np.ndarray,
 ) -> np.ndarray:
     """Return the contract observation (float32, shape ``[28]``).
 

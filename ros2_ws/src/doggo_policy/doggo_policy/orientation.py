@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, TypeAlias
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    #: A quaternion (x, y, z, w): a tuple/list of floats or a numpy vector.
+    QuatLike: TypeAlias = Sequence[float] | np.ndarray
 
 
-def normalize(q: Sequence[float]) -> tuple[float, float, float, float]:
+def normalize(q: QuatLike) -> tuple[float, float, float, float]:
     """Unit quaternion with w >= 0; ValueError for zero or non-finite input."""
     x, y, z, w = (float(v) for v in q)
     n = math.sqrt(x * x + y * y + z * z + w * w)
@@ -17,7 +24,7 @@ def normalize(q: Sequence[float]) -> tuple[float, float, float, float]:
     return x / n, y / n, z / n, w / n
 
 
-def multiply(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
+def multiply(a: QuatLike, b: QuatLike) -> tuple[float, float, float, float]:
     """Hamilton product a * b."""
     ax, ay, az, aw = a
     bx, by, bz, bw = b
@@ -42,7 +49,7 @@ def from_rpy(roll: float, pitch: float, yaw: float) -> tuple[float, float, float
     )
 
 
-def to_rpy(q: Sequence[float]) -> tuple[float, float, float]:
+def to_rpy(q: QuatLike) -> tuple[float, float, float]:
     """(roll, pitch, yaw) of a quaternion, R = Rz(yaw) Ry(pitch) Rx(roll)."""
     x, y, z, w = normalize(q)
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
@@ -51,7 +58,7 @@ def to_rpy(q: Sequence[float]) -> tuple[float, float, float]:
     return roll, pitch, yaw
 
 
-def remove_yaw(q: Sequence[float]) -> tuple[float, float, float, float]:
+def remove_yaw(q: QuatLike) -> tuple[float, float, float, float]:
     """The same attitude with yaw set to zero.
 
     Balance needs no heading, and the rig's IMU fuses without the magnetometer so its yaw

@@ -13,14 +13,18 @@ import hashlib
 import json
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
 
 from doggo_policy import contract
+
+if TYPE_CHECKING:
+    import numpy as np
 
 METADATA_NAME = "metadata.json"
 FILE_FORMAT = "doggo-policy/1"
@@ -44,6 +48,16 @@ def observation_normalization() -> tuple[list[float], list[float]]:
 
 class DeterministicActor(nn.Module):
     """SAC actor mean path: normalise -> MLP -> tanh -> phi scaling + nominal offset (Eq. 3)."""
+
+    # Buffers made by register_buffer (nn.Module's __getattr__ would type them Tensor | Module);
+    # for the type checker only: TorchScript cannot resolve these class annotations.
+    if TYPE_CHECKING:
+        obs_offset: torch.Tensor
+        obs_scale: torch.Tensor
+        nominal: torch.Tensor
+        scale: torch.Tensor
+        lower: torch.Tensor
+        upper: torch.Tensor
 
     def __init__(
         self, hidden: tuple[int, ...] = (256, 256), normalize: bool = True, mean_clip: float = 0.0
@@ -140,7 +154,7 @@ class LoadedPolicy:
     metadata: dict[str, Any]
     path: Path
 
-    def __call__(self, obs: list[float] | tuple[float, ...]) -> list[float]:
+    def __call__(self, obs: Sequence[float] | np.ndarray) -> list[float]:
         """One observation (28 numbers) -> 8 joint targets [rad]."""
         with torch.inference_mode():
             out = self.module(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))

@@ -142,11 +142,11 @@ class Recorder(Node):
             self.create_subscription(
                 message_class(spec.msg_type),
                 spec.name,
-                lambda data, s=spec: self._on_message(s, data),
+                lambda data, s=spec: self._on_message(s, data),  # type: ignore[misc]  # s: per-topic binding
                 qos,
                 raw=True,
                 event_callbacks=SubscriptionEventCallbacks(
-                    matched=lambda st, topic=spec.name: self._on_matched(topic, st)
+                    matched=lambda st, topic=spec.name: self._on_matched(topic, st)  # type: ignore[misc]  # per-topic binding
                 ),
             )
         flush = float(self.get_parameter("flush_period_s").value)
@@ -180,7 +180,7 @@ class Recorder(Node):
 
     def flush_chunk(self) -> None:
         """Close the pending MCAP chunk and flush it to disk (rosbags 0.11 McapWriter)."""
-        storage = self.writer.storage
+        storage: Any = self.writer.storage  # McapWriter internals, probed below
         chunk = getattr(storage, "chunk", None)
         if chunk is None or not hasattr(storage, "close_chunk"):
             return

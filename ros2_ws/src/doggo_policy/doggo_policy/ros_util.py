@@ -8,13 +8,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
 from rclpy.executors import Executor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 OK = 0
@@ -25,6 +25,15 @@ STALE = 3
 #: QoS of the control topics: reliable, keep last 10.
 CONTROL_QOS = QoSProfile(
     depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+)
+
+#: QoS of the rig's state topics (``/balance/running``, ``~/ready``): reliable, keep last 1,
+#: transient local, so a node that starts later gets the current value at once.
+LATCHED_QOS = QoSProfile(
+    depth=1,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 
@@ -155,13 +164,16 @@ def one_line(exc: BaseException) -> str:
     return type(exc).__name__
 
 
+N = TypeVar("N", bound=Node)
+
+
 def run_node(
     name: str,
-    make_node: Callable[[], Node],
+    make_node: Callable[[], N],
     args: list[str] | None = None,
     start_errors: tuple[type[BaseException], ...] = (ValueError,),
     any_start_error: bool = False,
-    on_signal: Callable[[Node], object] | None = None,
+    on_signal: Callable[[N], object] | None = None,
 ) -> int:
     """A node's ``main``: build it, spin until SIGINT / SIGTERM, ``on_signal(node)``, close.
 

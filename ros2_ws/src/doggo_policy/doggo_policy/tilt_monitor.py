@@ -7,7 +7,11 @@ message) and ``/balance/eta_pf`` (Eq. 11 from running means, a fraction, one per
 Pairing: each robot sample is paired with the bench sample nearest in header stamp; it is
 resolved once a bench sample at or after its stamp has arrived (or at shutdown), and dropped if
 the nearest bench sample is more than ``max_pair_gap_s`` away.  Pairs whose robot stamp is
-within ``warmup_s`` of the first robot stamp are skipped.  On SIGINT / SIGTERM the node prints
+within ``warmup_s`` of the origin are skipped.  The origin (``warmup_from``) is the first
+robot stamp (``first_message``, the default) or, with ``running``, the first robot sample
+after ``balance`` reported that the policy runs (``/balance/running`` true, std_msgs/Bool,
+transient local): until then every pair is skipped, so a start-up hold (or a robot that
+slumped before the policy ran) never enters the means.  On SIGINT / SIGTERM the node prints
 one summary line (mean tilts in degrees, η_PF in percent) and, if ``summary_json`` is set,
 writes the same numbers to that JSON file.  ``executor``: ``events`` (default) or ``single``,
 as for ``balance``.
@@ -26,29 +30,39 @@ from typing import Any
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
-from std_msgs.msg import Float64
+from std_msgs.msg import Bool, Float64
 
 from doggo_policy import contract, metrics, ros_util
 
 NODE_NAME = "tilt_monitor"
+#: Values of the ``warmup_from`` parameter.
+WARMUP_FROM = ("first_message", "running")
 
 
 class TiltPairing:
     """Nearest-stamp pairing of robot and bench tilt samples feeding a RunningEta (no ROS)."""
 
-    def __init__(self, warmup_s: float = 0.0, max_pair_gap_s: float = 0.05) -> None:
+    def __init__(
+        self, warmup_s: float = 0.0, max_pair_gap_s: float = 0.05, wait_for_start: bool = False
+    ) -> None:
         self.warmup_s = warmup_s
         self.max_pair_gap_s = max_pair_gap_s
         self.eta = metrics.RunningEta()
-        self.first_stamp: float | None = None
+        self.first_stamp: float | None = None  #: origin of the warm-up
+        self.wait_for_start = wait_for_start  #: origin: the first robot sample after start()
+        self.started = not wait_for_start
         self.pending: deque[tuple[float, float]] = deque()  # robot (stamp, tilt)
         self.bench_stamps: list[float] = []
         self.bench_tilts: list[float] = []
         self.dropped = 0
 
+    def start(self) -> None:
+        """The policy runs: the next robot sample is the warm-up's origin (first call only)."""
+        self.started = True
+
     def add_robot(self, stamp: float, tilt: float) -> int:
         """Add a robot sample; returns how many pairs were added to η."""
-        if self.first_stamp is None:
+        if self.first_stamp is None and self.started:
             self.first_stamp = stamp
         self.pending.append((stamp, tilt))
         return self._resolve(final=False)
@@ -83,9 +97,8 @@ class TiltPairing:
             if j is None or abs(self.bench_stamps[j] - stamp) > self.max_pair_gap_s:
                 self.dropped += 1
                 continue
-            assert self.first_stamp is not None
-            if stamp - self.first_stamp < self.warmup_s:
-                continue
+            if self.first_stamp is None or stamp - self.first_stamp < self.warmup_s:
+                continue  # before the origin (waiting for start) or in the warm-up
             self.eta.add(self.bench_tilts[j], tilt)
             added += 1
         # Keep one bench sample before the oldest pending robot stamp.
@@ -103,6 +116,8 @@ class TiltPairing:
             "pairs": self.eta.count,
             "dropped": self.dropped,
             "warmup_s": self.warmup_s,
+            "warmup_from": "running" if self.wait_for_start else "first_message",
+            "origin_stamp": self.first_stamp,
             "mean_tilt_robot_deg": math.degrees(self.eta.mean_robot) if self.eta.count else None,
             "mean_tilt_bench_deg": math.degrees(self.eta.mean_reference)
             if self.eta.count
@@ -134,10 +149,22 @@ class TiltMonitor(Node):
         self.declare_parameter("warmup_s", 0.0, dyn)
         self.declare_parameter("max_pair_gap_s", 0.05, dyn)
         self.declare_parameter("summary_json", "")
+        self.declare_parameter(
+            "warmup_from",
+            "first_message",
+            ParameterDescriptor(
+                description="origin of warmup_s: first_message, or running (/balance/running)",
+                read_only=True,
+            ),
+        )
         self.executor_kind = ros_util.declare_executor_parameter(self)
+        warmup_from = str(self.get_parameter("warmup_from").value)
+        if warmup_from not in WARMUP_FROM:
+            raise ValueError(f"warmup_from must be one of {WARMUP_FROM}, got {warmup_from!r}")
         self.pairing = TiltPairing(
             warmup_s=float(self.get_parameter("warmup_s").value),
             max_pair_gap_s=float(self.get_parameter("max_pair_gap_s").value),
+            wait_for_start=warmup_from == "running",
         )
         self.summary_json = str(self.get_parameter("summary_json").value)
         qos = ros_util.CONTROL_QOS
@@ -146,6 +173,16 @@ class TiltMonitor(Node):
         self.pub_eta = self.create_publisher(Float64, contract.topic("eta_pf"), qos)
         self.create_subscription(Imu, contract.topic("imu"), self._on_robot, qos)
         self.create_subscription(Imu, contract.topic("bench_imu"), self._on_bench, qos)
+        if self.pairing.wait_for_start:
+            self.create_subscription(
+                Bool, contract.RUNNING_TOPIC, self._on_running, ros_util.LATCHED_QOS
+            )
+
+    def _on_running(self, msg: Bool) -> None:
+        if msg.data and self.pairing.first_stamp is None:
+            if not self.pairing.started:
+                self.get_logger().info("balance runs the policy: warm-up starts")
+            self.pairing.start()
 
     @staticmethod
     def _tilt(msg: Imu) -> float | None:

@@ -379,3 +379,18 @@ def _start_fails_with_one_line(ros, **params: object) -> str:
     assert len(lines) == 1, err
     assert "Traceback" not in err
     return lines[0]
+
+
+def test_hold_pose_publishes_nominal_while_the_policy_would_move(ros, random_policy) -> None:
+    """``hold_pose:=true`` (the held-joints CG run): healthy inputs, RUN, the nominal pose only."""
+    path, _ = random_policy
+    policy = policy_file.load_policy(path)
+    ros.start(MODULE, policy=path, lockstep=True, recover_periods=1, diagnostics_period_s=0.2,
+              hold_pose=True)  # fmt: skip
+    phys = FakePhysics(ros)
+    phys.wait_connected()
+    for _ in range(5):
+        np.testing.assert_allclose(phys.exchange(), NOMINAL, atol=1e-12)
+    assert np.max(np.abs(phys.expected(policy) - NOMINAL)) > 1e-3  # not a no-op policy
+    values = phys.wait_diag(ros_util.OK, "running policy")
+    assert values["hold_pose"] == "True" and values["state"] == "RUN"

@@ -1,36 +1,11 @@
 # SAC from scratch with the rig's randomisation: scratch.yaml (no demonstrations, no warm start,
-# the automatic curriculum) plus train.yaml's randomisation (observation delay 0-3 periods, IMU
-# mount error, observed velocity / torque scales, trunk mass, friction, motor strength, foot
-# stiffness) and an asymmetric critic (the critics also see the undelayed measurement and the
-# episode's randomised parameters; the actor does not).
-seed: 0
-total_steps: 400000
-env:
-  delta_deg_s: 100.0
-  epsilon_deg: 90.0
-  disturbance: sine
-  episode_seconds: 10.0
-  obs_noise: 0.05
-  action_noise: 0.05
-  reward_k: 0.01
-  tilt_weight: 10.0
-  action_rate_weight: 0.1
-  drift_weight: 2.0
-  swing_weight: 20.0
-  max_drift_m: 0.3
-  curriculum: true
+# the automatic curriculum) plus the training randomisation (observation delay 0-3 periods, IMU
+# mount error, observed velocity / torque scales; trunk mass, friction, motor strength and foot
+# stiffness within their ranges, docs/actuator.md) and an asymmetric critic (the critics also
+# see the undelayed measurement and the episode's randomised parameters; the actor does not).
+# The first stage of the bundled file, and what `train` runs without --config.
+extends: scratch.yaml
 sac:
-  learning_rate: 0.0003
-  actor_lr_scale: 1.0
-  batch_size: 256
-  gamma: 0.8
-  learning_starts: 1000
-  ent_coef: auto
-  net_arch: [256, 256]
-  # One update every two env steps: 2.2x the env steps per second of one per step with SB3
-  # here (bench/bench_learner_speed.py).
-  train_freq: 2
-  gradient_steps: 1
   privileged_critic: true
 randomization:
   enabled: true
@@ -38,20 +13,3 @@ randomization:
   imu_mount_error_deg: 0.5
   velocity_scale: [0.5, 2.0]
   torque_scale: [0.5, 2.0]
-# Level 0: 0.3 x the calibrated stroke at the training condition; each level adds stroke (up to
-# 1.0 x) and epsilon spread (up to +-50 deg). Up by 0.1 after an episode with no fall and
-# eta_PF >= 50 %, down by 0.2 after a fall.
-curriculum:
-  start_level: 0.0
-  promote_eta: 50.0
-  amp_max: 1.0
-  delta_spread: 0.0
-  epsilon_spread_deg: 50.0
-eval:
-  every_steps: 5000
-  episodes: 1
-  seconds: 10.0
-  selection_conditions: []
-  keep_policies: false
-demonstrations:
-  controller: null

@@ -1,62 +1,8 @@
 # Stage 3 of the bundled file: stage 2's run after 125,000 steps, trained on with
 #   train --config config/scratch_rig_stage3_ramps.yaml --init-from RUN2 --run-dir RUN3
-# Stage 2's settings plus ramp episodes: a share env.ramp_episode_fraction of the episodes tilt
-# the bench steadily at 2-5 deg/s about a random horizontal axis, up to 45 deg (Figs. 11-12's
-# boundary tests), so the policy meets large static tilts; those episodes do not move the
-# curriculum.
-seed: 0
+# Only what changes against its parent; why each value: docs/training.md, "The stage configs".
+extends: scratch_rig_stage2_feet.yaml
 total_steps: 240000
 env:
-  delta_deg_s: 100.0
-  epsilon_deg: 90.0
-  disturbance: sine
-  episode_seconds: 10.0
-  obs_noise: 0.05
-  action_noise: 0.05
-  reward_k: 0.01
-  tilt_weight: 10.0
-  action_rate_weight: 0.1
-  drift_weight: 2.0
-  swing_weight: 20.0
-  max_drift_m: 0.3
-  slip_weight: 0.5
   ramp_episode_fraction: 0.4
   ramp_episode_rate_deg_s: [2.0, 5.0]
-  curriculum: true
-sac:
-  learning_rate: 0.0003
-  actor_lr_scale: 1.0
-  batch_size: 256
-  gamma: 0.8
-  learning_starts: 1000
-  ent_coef: auto
-  net_arch: [256, 256]
-  # One update every two env steps: 2.2x the env steps per second of one per step with SB3
-  # here (bench/bench_learner_speed.py).
-  train_freq: 2
-  gradient_steps: 1
-  privileged_critic: true
-randomization:
-  enabled: true
-  latency_steps: [0, 3]
-  imu_mount_error_deg: 0.5
-  velocity_scale: [0.5, 2.0]
-  torque_scale: [0.5, 2.0]
-# Level 0: 0.3 x the calibrated stroke at the training condition; each level adds stroke (up to
-# 1.0 x) and epsilon spread (up to +-50 deg). Up by 0.1 after an episode with no fall and
-# eta_PF >= 50 %, down by 0.2 after a fall.
-curriculum:
-  start_level: 1.0
-  promote_eta: 50.0
-  amp_max: 1.0
-  delta_spread: 0.0
-  epsilon_spread_deg: 50.0
-eval:
-  every_steps: 5000
-  episodes: 1
-  seconds: 10.0
-  selection_conditions: [[50.0, 45.0], [50.0, 120.0], [200.0, 90.0]]
-  selection_latency_steps: [3]
-  keep_policies: true
-demonstrations:
-  controller: null

@@ -1,5 +1,5 @@
 """The one flag convention of the offline tools (``evaluate``, ``report``, ``train``,
-``emulated_rig``, ``rig_table4``, ``scripts/run_main.sh``).
+``emulated_rig``, ``rig_table4``, ``analyze``, ``replay``, ``identify``, ``scripts/run_main.sh``).
 
 A flag names the quantity and its SI unit the way the nodes' ROS parameters do, with dashes:
 ``sim_node -p delta_deg_s:=100`` is ``--delta-deg-s 100`` everywhere else.  One spelling per knob:
@@ -12,6 +12,7 @@ A flag names the quantity and its SI unit the way the nodes' ROS parameters do, 
 ``--duration-s``           seconds of simulated (or rig) time per run
 ``--seed``                 disturbance / episode seed
 ``--latency-steps``        observation delay [control periods]
+``--engine``               physics engine: ``pybullet`` (default, trained on) or ``mujoco``
 ``--policy``               TorchScript policy file (default: the bundled one)
 ``--json``                 write the tool's result JSON to this file
 ``--out-dir`` / ``--run-dir``  the directory a report / a training run writes
@@ -24,8 +25,16 @@ Only the builders below add these flags, so the spellings, types and help texts 
 from __future__ import annotations
 
 import argparse
+import functools
 import math
+import os
+import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import ParamSpec, TypeVar
+
+P = ParamSpec("P")
+R = TypeVar("R")
 
 
 def positive_float(text: str) -> float:
@@ -85,6 +94,13 @@ def add_latency(ap: argparse.ArgumentParser) -> None:
     )
 
 
+def add_engine(ap: argparse.ArgumentParser) -> None:
+    """``--engine``: the physics engine (checked by the tool: a one-line error, exit 2)."""
+    ap.add_argument(
+        "--engine", default="pybullet", help="physics engine: pybullet (default) or mujoco"
+    )
+
+
 def add_policy(ap: argparse.ArgumentParser) -> None:
     """``--policy``."""
     ap.add_argument("--policy", help="TorchScript policy file (default: the bundled one)")
@@ -95,11 +111,50 @@ def add_json(ap: argparse.ArgumentParser, required: bool = False) -> None:
     ap.add_argument("--json", type=Path, required=required, help="write the result JSON here")
 
 
+def output_dir(text: str) -> Path:
+    """argparse type: a directory the tool can write (a clear error if it cannot).  A missing
+    one is created to prove it can be, then removed again: the tool makes it when it writes."""
+    path = Path(text)
+    missing = [p for p in (path, *path.parents) if not p.exists()]
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        writable = os.access(path, os.W_OK)
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"cannot create {text!r}: {exc.strerror}") from None
+    finally:
+        for p in missing:  # deepest first
+            if p.is_dir():
+                p.rmdir()
+    if not writable:
+        raise argparse.ArgumentTypeError(f"cannot write to {text!r}")
+    return path
+
+
 def add_output_dir(ap: argparse.ArgumentParser, flag: str, default: Path, what: str) -> None:
     """``--out-dir`` (a report) or ``--run-dir`` (a training run): the directory a tool writes."""
     if flag not in ("--out-dir", "--run-dir"):
         raise ValueError(f"output directories are --out-dir or --run-dir, not {flag}")
-    ap.add_argument(flag, type=Path, default=default, help=what)
+    ap.add_argument(flag, type=output_dir, default=default, help=what)
+
+
+def exits_2_on_bad_input(prog: str) -> Callable[[Callable[P, R]], Callable[P, R | int]]:
+    """Decorate a tool's ``main``: a bad file given to it (not a policy file, a bad config, one
+    that cannot be read) ends in one line on stderr and exit status 2, not a traceback."""
+    from doggo_policy.policy_file import PolicyFileError
+    from doggo_sim.learning.typed_config import ConfigError
+
+    def wrap(main: Callable[P, R]) -> Callable[P, R | int]:
+        @functools.wraps(main)
+        def guarded(*args: P.args, **kwargs: P.kwargs) -> R | int:
+            try:
+                return main(*args, **kwargs)
+            except (PolicyFileError, ConfigError, FileNotFoundError, IsADirectoryError) as exc:
+                print(f"{prog}: error: {exc}", file=sys.stderr)
+                return 2
+
+        return guarded
+
+    return wrap
 
 
 def add_progress(ap: argparse.ArgumentParser) -> None:

@@ -10,8 +10,8 @@ import pytest
 from doggo_policy import contract
 from doggo_policy.kinematics import foot_position, inverse_kinematics
 from doggo_policy.orientation import from_rpy
+from doggo_sim.control.level import LevelController
 from doggo_sim.experiments import posture_q as ref19
-from doggo_sim.experiments.baselines import LevelController
 
 
 def _obs(roll_deg: float = 0.0, pitch_deg: float = 0.0) -> np.ndarray:

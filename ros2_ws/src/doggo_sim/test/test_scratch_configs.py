@@ -46,11 +46,13 @@ def test_scratch_rig_adds_the_rigs_randomisation_only() -> None:
 def test_scratch_config_trains_from_nothing(tmp_path: Path, name: str) -> None:
     """A few hundred steps of each through ``train``: an evaluation every 200 steps, each with
     the curriculum's level."""
-    text = yaml.safe_load((CONFIG_DIR / name).read_text())
-    text.update(total_steps=400)
-    text["sac"].update(learning_starts=100, buffer_size=2000)
-    text["eval"].update(every_steps=200, seconds=2.0)
-    text["env"].update(episode_seconds=2.0)
+    text = {
+        "extends": str(CONFIG_DIR / name),  # the committed config, shortened
+        "total_steps": 400,
+        "sac": {"learning_starts": 100, "buffer_size": 2000},
+        "eval": {"every_steps": 200, "seconds": 2.0},
+        "env": {"episode_seconds": 2.0},
+    }
     path = tmp_path / name
     path.write_text(yaml.safe_dump(text))
     run = tmp_path / "run"

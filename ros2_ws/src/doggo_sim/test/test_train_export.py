@@ -18,7 +18,12 @@ from doggo_sim.learning.export import actor_from_sac
 from doggo_sim.learning.sac_model import PrivilegedObservation
 from doggo_sim.learning.selection import EVAL_CSV_COLUMNS, best_eta_in_csv, evaluate_eta
 from doggo_sim.learning.train import main, settings_not_applied
-from doggo_sim.learning.train_config import DEFAULT_CONFIG_PATH, TrainConfig, load_config
+from doggo_sim.learning.train_config import (
+    DEFAULT_CONFIG_PATH,
+    WARM_START_CONFIG_PATH,
+    TrainConfig,
+    load_config,
+)
 from doggo_sim.learning.typed_config import ConfigError
 
 
@@ -55,17 +60,67 @@ def _tiny_overrides(tmp_path):
 
 
 def test_defaults_are_the_committed_yaml():
-    """One set of defaults: the dataclasses' equal the committed train.yaml, key for key."""
-    committed = yaml.safe_load(DEFAULT_CONFIG_PATH.read_text())
-    assert load_config(DEFAULT_CONFIG_PATH) == TrainConfig()
+    """One set of defaults: the dataclasses' equal the committed warm-start file, key for key,
+    but for its demonstrations, which a config must name (none when it does not)."""
+    committed = yaml.safe_load(WARM_START_CONFIG_PATH.read_text())
+    assert committed["demonstrations"]["controller"] == "level"
+    warm = TrainConfig().with_overrides({"demonstrations": {"controller": "level"}})
+    assert load_config(WARM_START_CONFIG_PATH) == warm
+    assert TrainConfig().demonstrations.controller is None
 
     def leaves(d, prefix=""):
         for k, v in d.items():
             yield from leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else [(prefix + k, v)]
 
-    defaults = dict(leaves(TrainConfig().as_dict()))
+    defaults = dict(leaves(warm.as_dict()))
     for key, value in leaves(committed):
         assert defaults[key] == value, key
+
+
+def test_train_without_a_config_runs_sac_from_scratch():
+    """The default route is the bundled file's first stage: no demonstrations, no cloning."""
+    from doggo_sim.learning.train import _parser
+
+    assert _parser().parse_args([]).config == DEFAULT_CONFIG_PATH
+    cfg = load_config(DEFAULT_CONFIG_PATH)
+    assert DEFAULT_CONFIG_PATH.name == "scratch_rig.yaml"
+    assert cfg.demonstrations.controller is None and cfg.demonstrations.bc_weight == 0.0
+
+
+def test_a_config_extends_its_parent(tmp_path):
+    """``extends``: the parent's settings (resolved in turn), then the file's own on top."""
+    (tmp_path / "a.yaml").write_text("total_steps: 7\nsac: {gamma: 0.5, batch_size: 64}\n")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\nsac: {gamma: 0.7}\n")
+    (tmp_path / "c.yaml").write_text("extends: b.yaml\nseed: 3\n")
+    cfg = load_config(tmp_path / "c.yaml")
+    assert (cfg.total_steps, cfg.seed, cfg.sac.gamma, cfg.sac.batch_size) == (7, 3, 0.7, 64)
+    assert "extends" not in cfg.as_dict()  # the run records the resolved config
+
+
+@pytest.mark.parametrize(
+    ("files", "match"),
+    [
+        ({"a.yaml": "extends: a.yaml\n"}, "loops back"),
+        ({"a.yaml": "extends: b.yaml\n", "b.yaml": "extends: a.yaml\n"}, "loops back"),
+        ({"a.yaml": "extends: nowhere.yaml\n"}, "not a file"),
+        ({"a.yaml": "extends: [1]\n"}, "must name a config file"),
+        ({"a.yaml": "extends: b.yaml\n", "b.yaml": "sac: {gama: 1}\n"}, "b.yaml: unknown"),
+        ({"a.yaml": "sac: {gamma: 0.5\nseed: 1\n"}, r"not valid YAML \(line"),
+    ],
+)
+def test_bad_extends_or_yaml_is_a_clear_error(tmp_path, files, match):
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        load_config(tmp_path / "a.yaml")
+
+
+def test_train_on_a_yaml_syntax_error_exits_2(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("sac: {gamma: 0.5\nseed: 1\n")
+    assert main(["--config", str(bad), "--run-dir", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("train: error:") and "bad.yaml" in err and "Traceback" not in err
 
 
 @pytest.mark.parametrize(

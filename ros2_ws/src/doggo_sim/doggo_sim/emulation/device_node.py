@@ -11,7 +11,9 @@ emulated at its lowest interface:
   tree of four boards) whose axis plants are :class:`~doggo_sim.emulation.sim_devices.
   SimMotorPlant` on the shared state (they write the joint targets back);
 * ``bench``: :class:`bench_driver.bench_node.BenchNode` on the Due emulator's pseudo-terminal
-  (``--port``), started when the physics process raises the ``bench_start`` flag.
+  (``--port``), started when the physics process raises the ``bench_start`` flag, and then
+  only once its interlock allows (``--interlock``: ``rig``, the robot's three ready topics;
+  ``devices``, without ``/balance/running``, for a run without the policy; ``off``).
 
 The process reports readiness through the shared status flags, ignores SIGINT (the physics
 process orders the shutdown, so the bench stops and the ODrive axes go idle first) and exits,
@@ -32,12 +34,19 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M
+from doggo_policy import contract
 from doggo_policy.ros_util import EXECUTORS, make_executor
 from doggo_sim.emulation.shared_state import SharedRigState
 
 #: MPU9250 imperfections of the emulated chip (a constant gyro bias the node must remove).
 IMU_ERRORS = dict(gyro_bias=(0.004, -0.006, 0.002), gyro_noise_std=0.001, accel_noise_std=0.01)
 DEVICES = ("imu", "odrive", "bench")
+#: ``--interlock``: the bench node's ready topics (None: interlock off).
+INTERLOCKS: dict[str, list[str] | None] = {
+    "rig": [contract.ODRIVE_READY_TOPIC, contract.IMU_READY_TOPIC, contract.RUNNING_TOPIC],
+    "devices": [contract.ODRIVE_READY_TOPIC, contract.IMU_READY_TOPIC],
+    "off": None,
+}
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -53,6 +62,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--fade-s", type=float, default=1.0)
     ap.add_argument("--hinge-radius-m", type=float, default=0.0)
     ap.add_argument("--executor", choices=EXECUTORS, default="single")
+    ap.add_argument("--interlock", choices=tuple(INTERLOCKS), default="rig")
     return ap.parse_args(argv)
 
 
@@ -65,15 +75,19 @@ def _make_node(args: argparse.Namespace, shared: SharedRigState, context):
         chip = Mpu9250Emulator(
             shared.imu_motion,
             clock=time.monotonic,
-            errors=SensorErrors(**IMU_ERRORS),  # type: ignore[arg-type]
+            errors=SensorErrors(**IMU_ERRORS),  # type: ignore[arg-type]  # IMU_ERRORS: SensorErrors fields
             seed=args.seed,
         )
-        node = ImuNode(bus_factory=lambda _cfg: chip, context=context)
+        imu = ImuNode(  # the bias estimate starts once the boards hold the robot
+            bus_factory=lambda _cfg: chip,
+            context=context,
+            parameter_overrides=[Parameter("bias_after", value=contract.ODRIVE_READY_TOPIC)],
+        )
 
         def status() -> None:
-            shared.set_flag("imu_running", float(node.state == "running"))
+            shared.set_flag("imu_running", float(imu.state == "running"))
 
-        return node, status
+        return imu, status
     if args.device == "odrive":
         from doggo_hw.odrive_bridge import BoardState
         from doggo_hw.odrive_config import load_config
@@ -86,22 +100,22 @@ def _make_node(args: argparse.Namespace, shared: SharedRigState, context):
         # would turn the legs under the robot standing on the platform, during imu_node's
         # gyro-bias estimate (which refuses a moving robot).
         config = load_config(args.config)
-        boards = odrive_rig(shared, config, encoder_ready=True)  # type: ignore[arg-type]
-        node = create_node(
+        boards = odrive_rig(shared, config, encoder_ready=True)  # type: ignore[arg-type]  # SharedRigState stands in for a SimRig
+        odrive = create_node(
             boards.finder,
             context=context,
             parameter_overrides=[Parameter("config", value=args.config)],
         )
         healthy = (BoardState.ACTIVE, BoardState.HOLD, BoardState.IDLE)
 
-        def status() -> None:
-            st = node.bridge.status()
+        def odrive_status() -> None:
+            st = odrive.bridge.status()
             shared.set_flag(
                 "odrive_ready", float(all(s.connected and s.state in healthy for s in st))
             )
             shared.set_flag("odrive_fault", float(any(s.state == BoardState.FAULT for s in st)))
 
-        return node, status
+        return odrive, odrive_status
     from bench_driver.bench_node import BenchNode
 
     overrides = [
@@ -115,14 +129,20 @@ def _make_node(args: argparse.Namespace, shared: SharedRigState, context):
     ]
     if args.hinge_radius_m > 0:
         overrides.append(Parameter("hinge_radius_m", value=float(args.hinge_radius_m)))
-    node = BenchNode(context=context, parameter_overrides=overrides)
+    topics = INTERLOCKS[args.interlock]
+    overrides.append(Parameter("interlock", value=topics is not None))
+    if topics is not None:
+        overrides.append(Parameter("interlock_topics", value=topics))
+    bench = BenchNode(context=context, parameter_overrides=overrides)
+    requested: list[bool] = []
 
-    def status() -> None:
-        if shared.flag("bench_start") and not node.link.want_running:
-            node.link.want_running = True  # what auto_start does, deferred
-        shared.set_flag("bench_streaming", float(node.link.streaming))
+    def bench_status() -> None:
+        if shared.flag("bench_start") and not requested:
+            bench.request_start()  # what auto_start does, deferred; the interlock still rules
+            requested.append(True)
+        shared.set_flag("bench_streaming", float(bench.link.streaming))
 
-    return node, status
+    return bench, bench_status
 
 
 def run(argv: list[str]) -> int:

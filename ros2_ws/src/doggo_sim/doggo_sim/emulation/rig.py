@@ -40,7 +40,8 @@ device processes start; once the IMU node has finished its gyro-bias estimate (i
 robot still) and every ODrive board is found and healthy (armed, or idle until commands
 come), the supervisor waits ``--hold-s`` and raises ``bench_start`` (the bench process then
 does what the bench node's ``auto_start`` does at start-up; it starts false so the bench
-cannot shake the robot during the IMU's bias estimate).  The Due homes, starts, and the node
+cannot shake the robot during the IMU's bias estimate), and the bench node's interlock then
+holds the bench until ``balance`` runs the policy (``--interlock``).  The Due homes, starts, and the node
 fades the profile in over ``fade_s``.  After ``--duration-s`` seconds of streaming the
 process raises ``stop``: the bench process sends STOP, the ODrive process idles every axis,
 and the process exits 0.  It exits 1 if the devices did not come up within
@@ -52,7 +53,10 @@ SIGTERM), ``--delta-deg-s``, ``--epsilon-deg``, ``--amplitude-m``, ``--condition
 fade-in), ``--hold-s``, ``--stand`` (trunk fixed on a stand, legs free, bench off: a motor
 check), ``--startup-timeout-s``, ``--watchdog-timeout-s`` (1.0 s instead of the robot's 0.25 s:
 the emulated firmware shares the host's CPU, so a host stall on a loaded machine would trip it),
-``--device-executor``.  Exit codes: 0 done, 1 devices not ready, 3 an ODrive board faulted
+``--device-executor``, ``--interlock rig|devices|off`` (bench_node's interlock: ``rig``, the
+default, waits for every board armed, the IMU's bias and ``balance`` running; ``devices``
+leaves out ``balance``, for a run with the joints held), ``--engine pybullet|mujoco`` (the physics behind the devices; the stand
+needs PyBullet).  Exit codes: 0 done, 1 devices not ready, 3 an ODrive board faulted
 during the run.  Arguments after ``--ros-args`` go to every node (remaps, log levels).
 """
 
@@ -78,6 +82,7 @@ from doggo_sim.emulation.device_node import DEVICES
 from doggo_sim.emulation.shared_state import SharedRigState
 from doggo_sim.emulation.sim_devices import SimRig, rig_config_yaml
 from doggo_sim.experiments.conditions import NAMED_CONDITIONS
+from doggo_sim.physics.engine import World
 
 NODE_LOG = "emulated_rig"
 
@@ -126,7 +131,23 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         default="events",
         help="executor of the device processes' spin loops (events: rclpy's EventsExecutor)",
     )
+    ap.add_argument(
+        "--interlock",
+        choices=("rig", "devices", "off"),
+        default="rig",
+        help="bench_node's interlock: rig (boards armed, IMU bias done, balance running), "
+        "devices (without balance: a run with the joints held), off",
+    )
+    cli.add_engine(ap)
     args = ap.parse_args(argv)
+    from doggo_sim.physics.engine import check_engine
+
+    try:
+        check_engine(args.engine)
+    except ValueError as exc:
+        ap.error(str(exc))
+    if args.stand and args.engine != "pybullet":
+        ap.error(f"--stand needs --engine pybullet, not {args.engine}")
     if args.condition:
         c = NAMED_CONDITIONS[args.condition]
         args.delta_deg_s, args.epsilon_deg, args.amplitude_m = (
@@ -135,6 +156,16 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
             c.amplitude_m,
         )
     return args
+
+
+def _world(engine: str) -> World | None:
+    """The world of ``--engine`` (None: SimRig's own default, the PyBullet world)."""
+    if engine == "pybullet":
+        return None
+    from doggo_sim.physics.engine import make_world
+    from doggo_sim.physics.world import SimConfig
+
+    return make_world(SimConfig(engine=engine))
 
 
 class EmulatedRigProcess:
@@ -148,11 +179,11 @@ class EmulatedRigProcess:
         cfg_path.write_text(rig_config_yaml(watchdog_timeout_s=args.watchdog_timeout_s))
         self.config_path = str(cfg_path)
         self.shared = SharedRigState.create()
-        self.sim = SimRig(stand=args.stand, shared=self.shared)
+        self.sim = SimRig(world=_world(args.engine), stand=args.stand, shared=self.shared)
         self.due = DueEmulator(self.sim.bench_measure, seed=args.seed).start()
         self.stop_event = threading.Event()
         common = ["--shm", self.shared.name, "--seed", str(args.seed)]
-        common += ["--executor", args.device_executor]
+        common += ["--executor", args.device_executor, "--interlock", args.interlock]
         extra = {
             "imu": [],
             "odrive": ["--config", self.config_path],
@@ -213,11 +244,15 @@ class EmulatedRigProcess:
         if self.stop_event.wait(a.hold_s):
             return 0
         self.shared.set_flag("bench_start")
+        self.log.info(f"bench start requested (interlock {a.interlock}: bench_node waits for it)")
         while not self.shared.flag("bench_streaming"):
             if self.stop_event.wait(0.01):
                 return 0
-            if self._dead_children() or time.monotonic() > deadline + 10.0:
-                self.log.error(f"bench did not start; exited: {self._dead_children()}")
+            if self._dead_children() or time.monotonic() > deadline + a.startup_timeout_s:
+                self.log.error(
+                    f"bench did not start (is balance running? interlock {a.interlock}); "
+                    f"exited: {self._dead_children()}"
+                )
                 return 1
         self.log.info(
             f"bench streaming: sine delta {a.delta_deg_s:g} deg/s, epsilon {a.epsilon_deg:g} deg"
@@ -282,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rig = EmulatedRigProcess(args, ros_args)
         for s in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(s, lambda *_: rig.stop_event.set())  # type: ignore[union-attr]
+            signal.signal(s, lambda *_: rig.stop_event.set())
         code = rig.run()
     finally:
         if rig is not None:

@@ -147,8 +147,8 @@ class SharedRigState:
         for fname, n in _FIELDS:
             fields[fname] = tuple(values[i : i + n]) if n > 1 else values[i]
             i += n
-        fields["step"] = int(fields["step"])  # type: ignore[call-overload]
-        snap = Snapshot(**fields)  # type: ignore[arg-type]
+        fields["step"] = int(fields["step"])  # type: ignore[call-overload]  # a float from the segment
+        snap = Snapshot(**fields)  # type: ignore[arg-type]  # fields laid out by _FIELDS
         self._cache = (seq, snap)
         return snap
 
@@ -184,7 +184,7 @@ def _attach(name: str) -> shared_memory.SharedMemory:
     try:  # Python 3.11: stop this process's resource tracker from unlinking the creator's segment
         from multiprocessing import resource_tracker
 
-        resource_tracker.unregister(shm._name, "shared_memory")  # type: ignore[attr-defined]
+        resource_tracker.unregister(shm._name, "shared_memory")  # type: ignore[attr-defined]  # private: Python 3.11's workaround
     except Exception:
         pass
     return shm

@@ -31,7 +31,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -41,6 +41,8 @@ from bench_driver.profiles import BenchGeometry, strokes_for_pose
 from doggo_policy import contract
 from doggo_sim.emulation.shared_state import Snapshot
 from doggo_sim.physics.bullet import pb
+from doggo_sim.physics.engine import World
+from doggo_sim.physics.frames import rotation_matrix
 from doggo_sim.physics.world import DoggoWorld, SimConfig
 
 #: Per-joint (direction, zero_offset_turns) of the rig's ODrive configuration: mixed signs and
@@ -121,7 +123,7 @@ class SimRig:
 
     def __init__(
         self,
-        world: DoggoWorld | None = None,
+        world: DoggoWorld | World | None = None,
         *,
         stand: bool = False,
         stand_height_m: float = 0.15,
@@ -148,11 +150,14 @@ class SimRig:
         w = self.world
         w.reset(profile=self._ext)  # type: ignore[arg-type]  # duck-typed profile
         if stand:
-            p = w.bullet
-            pos, orn = p.getBasePositionAndOrientation(w.robot)
+            if w.cfg.engine != "pybullet":
+                raise ValueError(f"the stand needs the pybullet engine, not {w.cfg.engine}")
+            bw = cast(DoggoWorld, w)  # the pybullet engine (checked above)
+            p = bw.bullet
+            pos, orn = p.getBasePositionAndOrientation(bw.robot)
             lifted = (pos[0], pos[1], pos[2] + stand_height_m)
-            p.resetBasePositionAndOrientation(w.robot, lifted, orn)
-            p.createConstraint(w.robot, -1, -1, -1, pb.JOINT_FIXED, (0, 0, 0), (0, 0, 0), lifted)
+            p.resetBasePositionAndOrientation(bw.robot, lifted, orn)
+            p.createConstraint(bw.robot, -1, -1, -1, pb.JOINT_FIXED, (0, 0, 0), (0, 0, 0), lifted)
         for _ in range(int(round(settle_s / self.dt))):
             w.step(np.array(self._targets))
         self._prev_trunk_v = np.asarray(w.trunk_velocity()[0])
@@ -185,22 +190,22 @@ class SimRig:
 
     def _measured_strokes(self) -> tuple[float, float, float]:
         w = self.world
-        z, pitch, roll = (s[0] for s in w.bullet.getJointStates(w.bench, w.bench_ids))
+        z, pitch, roll = w.bench_joint_positions()  # type: ignore[attr-defined]  # DoggoWorld only
         return strokes_for_pose(z, roll, pitch, self.geometry)
 
     def _make_snapshot(self, first: bool = False) -> Snapshot:
         w = self.world
-        p = w.bullet
+        p = getattr(w, "bullet", None)  # None: a world on another engine
         q, dq, tau = w.joint_states()
         _pos, quat = w.trunk_pose()
-        v, omega = w.trunk_velocity()
-        rot = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        v = np.asarray(v)
+        v_world, omega = w.trunk_velocity()
+        rot = rotation_matrix(quat, p)
+        v = np.asarray(v_world)
         acc = np.zeros(3) if first else (v - self._prev_trunk_v) / self.dt
         self._prev_trunk_v = v
-        _ppos, porn, pv, pw = w.platform_state()
-        prot = np.array(p.getMatrixFromQuaternion(porn)).reshape(3, 3)
-        pv = np.asarray(pv)
+        _ppos, porn, pv_world, pw = w.platform_state()
+        prot = rotation_matrix(porn, p)
+        pv = np.asarray(pv_world)
         pacc = np.zeros(3) if first else (pv - self._prev_platform_v) / self.dt
         self._prev_platform_v = pv
         strokes = np.asarray(self._measured_strokes())
@@ -214,13 +219,13 @@ class SimRig:
             q=tuple(q.tolist()),
             dq=tuple(dq.tolist()),
             tau=tuple(tau.tolist()),
-            trunk_quat=tuple(quat),  # type: ignore[arg-type]
-            trunk_omega_body=tuple((rot.T @ np.asarray(omega)).tolist()),  # type: ignore[arg-type]
-            trunk_accel_world=tuple(acc.tolist()),  # type: ignore[arg-type]
-            strokes=tuple(strokes.tolist()),  # type: ignore[arg-type]
-            stroke_rates=tuple(rates.tolist()),  # type: ignore[arg-type]
-            platform_specific_force=tuple(f_platform.tolist()),  # type: ignore[arg-type]
-            platform_gyro=tuple((prot.T @ np.asarray(pw)).tolist()),  # type: ignore[arg-type]
+            trunk_quat=tuple(quat),  # type: ignore[arg-type]  # a quaternion: four values
+            trunk_omega_body=tuple((rot.T @ np.asarray(omega)).tolist()),
+            trunk_accel_world=tuple(acc.tolist()),  # type: ignore[arg-type]  # three axes
+            strokes=tuple(strokes.tolist()),
+            stroke_rates=tuple(rates.tolist()),  # type: ignore[arg-type]  # three steppers
+            platform_specific_force=tuple(f_platform.tolist()),
+            platform_gyro=tuple((prot.T @ np.asarray(pw)).tolist()),
         )
 
     # ------------------------------------------------------------------ stepping
@@ -234,7 +239,7 @@ class SimRig:
             pos, vel, stamp = self._bench_cmd
         # Strokes for the end of this period, from the Due's latest planned motion.
         ahead = min(max(now + self.dt - stamp, 0.0), 3.0 * self.dt)
-        self._ext.value = tuple(p + v * ahead for p, v in zip(pos, vel, strict=True))  # type: ignore[assignment]
+        self._ext.value = tuple(p + v * ahead for p, v in zip(pos, vel, strict=True))  # type: ignore[assignment]  # three steppers
         t0 = time.perf_counter()
         self.world.step(targets)
         self.stats.step_time_s += time.perf_counter() - t0

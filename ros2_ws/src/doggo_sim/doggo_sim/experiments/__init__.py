@@ -1,1 +1,1 @@
-"""Experiments: evaluation runs, the paper's conditions and tables as data, baselines, the report."""
+"""Experiments: evaluation runs, the paper's conditions and tables as data, the REF19 baseline, the report, the held-out acceptance."""

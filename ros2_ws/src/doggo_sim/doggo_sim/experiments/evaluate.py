@@ -9,7 +9,7 @@
 * ``REF19``: our reimplementation of the paper's reference [19] (:mod:`doggo_sim.experiments.posture_q`: a
   Q-learned table over discretised trunk roll / pitch choosing among 8 kinematic posture moves,
   approximated by an MLP); ``--ref19-model PATH`` (default: trained once and cached);
-* ``LEVEL``: the model-based PI levelling baseline (:class:`doggo_sim.experiments.baselines.LevelController`).
+* ``LEVEL``: the model-based PI levelling baseline (:class:`doggo_sim.control.level.LevelController`).
 
 ``--policy`` applies to EG only.  Experiments: ``--disturbance sine|ramp|random|off`` with
 ``--ramp-rate`` (boundary tests, Figs. 11-12: the run ends when the robot falls and the JSON
@@ -83,6 +83,10 @@ class RunSpec:
     amplitude_m: float | None = None  #: bench stroke amplitude (None: the calibrated one)
     condition: str | None = None  #: name of a named condition (``real10``, ...)
     noise_m: float | None = None  #: random-mode stroke noise (None: the profile's default)
+    engine: str = "pybullet"  #: the physics engine (``doggo_sim.physics.engine.ENGINES``)
+    #: An ``identify`` overlay file (``doggo_sim.rig_data.sim_params``): its motor strength,
+    #: foot stiffness and IMU mount (its trunk mass and delay come as the fields above).
+    sim_params: str | None = None
 
 
 @dataclass
@@ -127,7 +131,7 @@ def _controller(spec: RunSpec) -> Controller | None:
     if spec.group in ("PF", "CG"):
         return None
     if spec.group == "LEVEL":
-        from doggo_sim.experiments.baselines import LevelController, level_gains_for
+        from doggo_sim.control.level import LevelController, level_gains_for
 
         gains = level_gains_for(spec.latency_steps)
         if spec.level_kp is not None:
@@ -153,17 +157,18 @@ def spec_env(spec: RunSpec) -> DoggoBalanceEnv:
     Fig. 10's variations."""
     from doggo_sim.learning.env import DoggoBalanceEnv
     from doggo_sim.learning.env_config import DisturbanceConfig, EpisodeConfig, NoiseConfig
+    from doggo_sim.physics.world import SimConfig
 
     held = spec.group in ("PF", "CG")
     optional = {"amplitude_m": spec.amplitude_m, "noise_m": spec.noise_m}
     given = {k: v for k, v in optional.items() if v is not None}
-    return DoggoBalanceEnv(
+    env = DoggoBalanceEnv(
         DisturbanceConfig(
             mode=spec.disturbance,
             delta_deg_s=spec.delta_deg_s,
             epsilon_deg=spec.epsilon_deg,
             ramp_rate_deg_s=spec.ramp_rate_deg_s,
-            **given,
+            **given,  # type: ignore[arg-type]  # amplitude_m and noise_m: floats
         ),
         noise=NoiseConfig(
             obs_noise=spec.obs_noise,
@@ -173,7 +178,13 @@ def spec_env(spec: RunSpec) -> DoggoBalanceEnv:
             torque_scale=spec.torque_scale,
         ),
         episode=EpisodeConfig(seconds=spec.seconds, trunk_mass_kg=spec.trunk_mass_kg),
+        sim_config=SimConfig(engine=spec.engine),
     )
+    if spec.sim_params is not None:
+        from doggo_sim.rig_data.sim_params import apply_to_env, load_sim_params
+
+        apply_to_env(env, load_sim_params(spec.sim_params))
+    return env
 
 
 class _Extrema:
@@ -364,15 +375,16 @@ def evaluate(
     return results
 
 
-def sim_description() -> dict[str, Any]:
-    """What the runs were measured on: the sim's actuator, rates, model and bench amplitude."""
+def sim_description(engine: str = "pybullet") -> dict[str, Any]:
+    """What the runs were measured on: the sim's actuator, rates, model and bench amplitude
+    (and the engine with its version, where it is not PyBullet)."""
     from bench_driver.profiles import DEFAULT_AMPLITUDE_M
     from doggo_sim.physics.world import SimConfig
 
-    return {**SimConfig().description(), "bench_amplitude_m": DEFAULT_AMPLITUDE_M}
+    return {**SimConfig(engine=engine).description(), "bench_amplitude_m": DEFAULT_AMPLITUDE_M}
 
 
-def results_json(results: list[RunResult]) -> dict[str, Any]:
+def results_json(results: list[RunResult], engine: str = "pybullet") -> dict[str, Any]:
     """The JSON document of a list of results (rows drop the keys that do not apply)."""
     rows = []
     for r in results:
@@ -381,7 +393,7 @@ def results_json(results: list[RunResult]) -> dict[str, Any]:
             if d.get(k) is None:
                 d.pop(k, None)
         rows.append(d)
-    return {"sim": sim_description(), "results": rows}
+    return {"sim": sim_description(engine), "results": rows}
 
 
 def format_table(results: list[RunResult]) -> str:
@@ -413,6 +425,7 @@ def _parser() -> argparse.ArgumentParser:
     cli.add_json(ap)
     cli.add_workers(ap)
     cli.add_latency(ap)
+    cli.add_engine(ap)
     ap.add_argument("--obs-noise", type=float, default=0.05)
     ap.add_argument("--action-noise", type=float, default=0.05)
     ap.add_argument("--ref19-model", help="REF19 model file (default: trained once, cached)")
@@ -427,6 +440,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--velocity-scale", type=float, default=1.0, help="e_v (Fig. 10)")
     ap.add_argument("--torque-scale", type=float, default=1.0, help="e_t (Fig. 10)")
     ap.add_argument("--series", action="store_true", help="per-sample tilts in the JSON")
+    ap.add_argument(
+        "--sim-params",
+        help="identify's sim_params.yaml: trunk mass, motor strength, delay, feet, IMU mount "
+        "(its mass and delay replace --trunk-mass and --latency-steps)",
+    )
     return ap
 
 
@@ -443,6 +461,17 @@ def _check(args: argparse.Namespace) -> tuple[list[Condition], list[str]]:
     if args.trunk_mass is not None and not (args.trunk_mass > 0 and math.isfinite(args.trunk_mass)):
         raise ValueError("--trunk-mass must be > 0")
     check_latency_steps("--latency-steps", args.latency_steps)
+    from doggo_sim.physics.engine import check_engine
+
+    check_engine(args.engine)
+    if args.sim_params:
+        from doggo_sim.rig_data.sim_params import load_sim_params
+
+        try:
+            overlay = load_sim_params(args.sim_params)
+        except OSError as exc:
+            raise ValueError(f"--sim-params: {exc}") from None
+        args.trunk_mass, args.latency_steps = overlay.trunk_mass_kg, overlay.latency_steps
     if "EG" in groups:
         from doggo_policy.policy_file import PolicyFileError, bundled_policy_path, load_policy
 
@@ -481,12 +510,21 @@ def main(argv: list[str] | None = None) -> int:
         latency_steps=args.latency_steps,
         record_series=args.series,
         ref19_model=args.ref19_model,
+        engine=args.engine,
+        sim_params=args.sim_params,
     )
     print(format_table(results))
     print(f"({len(results)} runs in {time.perf_counter() - t0:.1f} s)")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results_json(results), indent=1))
+        doc = results_json(results, args.engine)
+        if args.sim_params:
+            from doggo_sim.rig_data.sim_params import load_sim_params
+
+            overlay = load_sim_params(args.sim_params).as_dict()
+            doc["sim"].update(trunk_mass_kg=overlay["trunk_mass_kg"],
+                              sim_params={"file": str(args.sim_params), **overlay})  # fmt: skip
+        args.json.write_text(json.dumps(doc, indent=1))
     return 0
 
 

@@ -232,7 +232,7 @@ class Ref19Model:
             arrays[f"w{k}"], arrays[f"b{k}"] = w, b
         cfg = json.dumps(asdict(self.cfg))
         tmp = path.with_name(path.name + f".tmp{os.getpid()}.npz")
-        np.savez(tmp, cfg=np.array(cfg), layers=np.array(len(self.weights)), **arrays)
+        np.savez(tmp, cfg=np.array(cfg), layers=np.array(len(self.weights)), **arrays)  # type: ignore[arg-type]  # numpy's stub matches **arrays against allow_pickle
         os.replace(tmp, path)
 
     @classmethod

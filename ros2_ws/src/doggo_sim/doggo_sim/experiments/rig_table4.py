@@ -103,6 +103,7 @@ def run_one(name: str, group: str, policy: str | None, log_dir: Path) -> dict:
             procs.append(_start(executable("doggo_policy", "balance"), args, log_dir / "balance"))
             time.sleep(2.0)  # balance loads torch
         rig = [f"--duration-s={seconds}", f"--condition={name}"]
+        rig += [] if group == "EG" else ["--interlock=devices"]  # CG: no balance node
         plant = _start(executable("doggo_sim", "emulated_rig"), rig, log_dir / f"rig_{group}")
         procs.append(plant)
         if plant.wait(timeout=seconds + 90.0) != 0:
@@ -176,7 +177,7 @@ def named_conditions(text: str) -> list[str]:
             f"the rig runs the named conditions only ({', '.join(NAMED_CONDITIONS)}), "
             f"not {', '.join(unnamed)}"
         )
-    return [c.name for c in conds]
+    return [c.name for c in conds]  # type: ignore[misc]  # no None: checked above
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -36,7 +36,8 @@ import torch
 
 from doggo_policy import contract
 from doggo_policy.policy_file import DeterministicActor, load_policy, read_metadata, save_policy
-from doggo_sim.experiments.baselines import LevelController, level_gains_for
+from doggo_sim import cli
+from doggo_sim.control.level import LevelController, level_gains_for
 from doggo_sim.learning.env import DoggoBalanceEnv
 from doggo_sim.learning.env_config import (
     MAX_LATENCY_STEPS,
@@ -248,13 +249,15 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv: list[str] | None = None) -> None:
+@cli.exits_2_on_bad_input("distill")
+def main(argv: list[str] | None = None) -> int:
     args = vars(_parser().parse_args(argv))
     policy, output, workers = args.pop("policy"), args.pop("output"), args.pop("workers")
     args = {k: tuple(v) if isinstance(v, list) else v for k, v in args.items()}
     record = distill(policy, output, DistillSettings(**args), workers)
     print(f"wrote {output} (losses {record['losses']})")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

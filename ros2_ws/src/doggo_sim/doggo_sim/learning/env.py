@@ -36,7 +36,8 @@ from doggo_sim.learning.env_config import (
     RandomizationConfig,
     RewardConfig,
 )
-from doggo_sim.physics.world import DoggoWorld, SimConfig
+from doggo_sim.physics.engine import make_world
+from doggo_sim.physics.world import SimConfig
 
 _NOMINAL = contract.nominal_array()
 
@@ -122,7 +123,7 @@ class DoggoBalanceEnv(gym.Env):
             -np.inf, np.inf, (contract.OBSERVATION_SIZE,), np.float32
         )
         self.action_space = gym.spaces.Box(-1.0, 1.0, (contract.ACTION_SIZE,), np.float32)
-        self.world = DoggoWorld(self.sim_cfg, gui=render_mode == "human")
+        self.world = make_world(self.sim_cfg, gui=render_mode == "human")
         self._pll_noise = self.sim_cfg.encoder.velocity_noise_rad_s
         self._rng = np.random.default_rng(0)
         self._seeded = False
@@ -153,7 +154,7 @@ class DoggoBalanceEnv(gym.Env):
     # ----------------------------------------------------------------------------------------
     def _measure(
         self,
-        quat: tuple[float, float, float, float],
+        quat: tuple[float, ...],
         joints: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         q, dq, tau = joints if joints is not None else self.world.joint_states()
@@ -174,7 +175,7 @@ class DoggoBalanceEnv(gym.Env):
 
     def _observe(
         self,
-        quat: tuple[float, float, float, float],
+        quat: tuple[float, ...],
         joints: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """Measure (``joints``: this period's joint states, if already read) and delay."""
@@ -395,7 +396,11 @@ class DoggoBalanceEnv(gym.Env):
         """rgb_array: a 320x240 image of the robot on the bench (TinyRenderer)."""
         if self.render_mode != "rgb_array":
             return None
-        p = self.world.bullet
+        if self.sim_cfg.engine != "pybullet":
+            raise NotImplementedError(
+                f"render needs the pybullet engine, not {self.sim_cfg.engine}"
+            )
+        p = self.world.bullet  # type: ignore[attr-defined]  # pybullet engine: checked above
         pos = self.world.trunk_pose()[0]
         view = p.computeViewMatrixFromYawPitchRoll(pos, 1.0, 30, -20, 0, 2)
         proj = p.computeProjectionMatrixFOV(60, 320 / 240, 0.05, 10)

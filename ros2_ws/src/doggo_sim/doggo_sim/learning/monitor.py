@@ -8,7 +8,7 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 from tqdm import tqdm
@@ -21,6 +21,9 @@ from doggo_sim.learning.selection import (
     selection_score,
 )
 from doggo_sim.learning.train_config import TrainConfig
+
+if TYPE_CHECKING:
+    from stable_baselines3 import SAC
 
 _REWARD_PREFIX = "reward_"
 
@@ -36,6 +39,8 @@ class TrainingMonitor(BaseCallback):
     Every step's ``reward_*`` terms of the env's ``info`` go to TensorBoard as their means
     over each logging interval (``reward/tilt``, ``reward/swing``, ...), so the shaping shows.
     """
+
+    model: SAC  # the callback of SAC training only (BaseCallback types it BaseAlgorithm)
 
     def __init__(
         self, cfg: TrainConfig, run_dir: Path, start_wall: float, progress: bool = True
@@ -87,7 +92,7 @@ class TrainingMonitor(BaseCallback):
         res = selection_score(actor, self.cfg)
         worst = res["eta_pf_worst"]
         self.last_eta = res["eta_pf"]
-        curriculum = getattr(self.training_env.envs[0].unwrapped, "curriculum", None)
+        curriculum = getattr(self.training_env.envs[0].unwrapped, "curriculum", None)  # type: ignore[attr-defined]  # a DummyVecEnv
         level = curriculum.level if curriculum is not None else float("nan")
         self._write_row(res, level)
         self.logger.record("eval/eta_pf", _nan(res["eta_pf"]))

@@ -4,7 +4,7 @@ asymmetric (privileged) critic and :class:`WarmStartSAC`."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -17,7 +17,6 @@ from doggo_policy import contract
 from doggo_policy.policy_file import observation_normalization
 from doggo_sim.learning.env import DoggoBalanceEnv
 from doggo_sim.learning.train_config import TrainConfig
-from doggo_sim.physics.world import SimConfig
 
 
 class WarmStartSAC(SAC):
@@ -31,7 +30,7 @@ class WarmStartSAC(SAC):
         self.actor_lr_scale = float(actor_lr_scale)
         super().__init__(*args, **kwargs)
 
-    def _update_learning_rate(self, optimizers) -> None:  # type: ignore[override]
+    def _update_learning_rate(self, optimizers) -> None:
         super()._update_learning_rate(optimizers)
         for group in self.actor.optimizer.param_groups:
             group["lr"] *= self.actor_lr_scale
@@ -67,13 +66,13 @@ class PrivilegedObservation(gym.ObservationWrapper):
         if not isinstance(env, NormalizedObservation):
             raise TypeError("PrivilegedObservation wraps a NormalizedObservation")
         super().__init__(env)
-        self._n = env.observation_space.shape[0]
+        self._n = env.observation_space.shape[0]  # type: ignore[index]  # a Box: shape is set
         n = self._n * 2 + len(self.HIDDEN_OFFSET)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        priv = self.env.unwrapped.privileged_state()
-        latest = self.env.observation(priv[: self._n])  # the policy's normalisation
+        priv = self.env.unwrapped.privileged_state()  # type: ignore[attr-defined]  # DoggoBalanceEnv
+        latest = self.env.observation(priv[: self._n])  # type: ignore[attr-defined]  # the policy's normalisation (NormalizedObservation, checked in __init__)
         hidden = (priv[self._n :] - self.HIDDEN_OFFSET) / self.HIDDEN_SCALE
         return np.concatenate([observation, latest, hidden]).astype(np.float32)
 
@@ -81,7 +80,7 @@ class PrivilegedObservation(gym.ObservationWrapper):
 class FirstObservations(BaseFeaturesExtractor):
     """The actor's features: the policy's own 28 observations, nothing privileged."""
 
-    def __init__(self, observation_space: gym.spaces.Box) -> None:
+    def __init__(self, observation_space: gym.Space) -> None:
         super().__init__(observation_space, features_dim=contract.OBSERVATION_SIZE)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
@@ -114,7 +113,7 @@ def make_env(cfg: TrainConfig, seed_offset: int = 0) -> DoggoBalanceEnv:
         randomization=cfg.randomization,
         episode=e.episode_config(),
         curriculum=cfg.curriculum if e.curriculum else None,
-        sim_config=SimConfig(),
+        sim_config=e.sim_config(),
     )
     env.reset(seed=cfg.seed + seed_offset)
     return env
@@ -123,9 +122,9 @@ def make_env(cfg: TrainConfig, seed_offset: int = 0) -> DoggoBalanceEnv:
 def training_env(cfg: TrainConfig, seed_offset: int = 0) -> gym.Env:
     """The env SAC trains on: normalised observations, plus the privileged state where
     ``sac.privileged_critic`` is on."""
-    env: gym.Env = NormalizedObservation(make_env(cfg, seed_offset))
+    env = NormalizedObservation(make_env(cfg, seed_offset))
     if cfg.sac.privileged_critic:
-        env = PrivilegedObservation(env)
+        return PrivilegedObservation(env)
     return env
 
 
@@ -134,8 +133,9 @@ def mean_layer(model: SAC) -> tuple[torch.nn.Linear, float]:
     mu = model.actor.mu
     if isinstance(mu, torch.nn.Linear):
         return mu, 0.0
-    linear = next(m for m in mu if isinstance(m, torch.nn.Linear))
-    clip = next((float(m.max_val) for m in mu if isinstance(m, torch.nn.Hardtanh)), 0.0)
+    layers = cast(torch.nn.Sequential, mu)  # gSDE: Linear + Hardtanh
+    linear = next(m for m in layers if isinstance(m, torch.nn.Linear))
+    clip = next((float(m.max_val) for m in layers if isinstance(m, torch.nn.Hardtanh)), 0.0)
     return linear, clip
 
 

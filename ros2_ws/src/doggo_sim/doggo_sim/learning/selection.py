@@ -37,8 +37,13 @@ EVAL_CSV_COLUMNS = (
 )
 
 
-def evaluate_eta(
-    actor: Any,
+def evaluate_eta(actor: Any, cfg: TrainConfig, seed: int, *args: Any, **kw: Any) -> dict[str, Any]:
+    """:func:`controller_eta` of a torch actor (its deterministic mean), the same options."""
+    return controller_eta(torch_controller(actor), cfg, seed, *args, **kw)
+
+
+def controller_eta(
+    controller: Any,
     cfg: TrainConfig,
     seed: int,
     condition: tuple[float, float] | None = None,
@@ -46,8 +51,8 @@ def evaluate_eta(
     seconds: float | None = None,
     latency_steps: int | None = None,
 ) -> dict[str, Any]:
-    """Deterministic episodes of a torch actor: eta_PF [%] (None if undefined), mean tilts
-    [deg], falls and drift.
+    """Deterministic episodes of a controller (obs -> joint targets: an actor, LEVEL): eta_PF
+    [%] (None if undefined), mean tilts [deg], falls and drift.
 
     ``drift_mm_s``: the largest distance [mm] the robot's stance moved on the platform
     (:meth:`DoggoWorld.stance_on_platform`) per second of episode, over the episodes (a policy
@@ -62,8 +67,8 @@ def evaluate_eta(
         cfg.env.disturbance_config(condition),
         noise=cfg.env.noise_config(ev.latency_steps if latency_steps is None else latency_steps),
         episode=EpisodeConfig(seconds=ev.seconds if seconds is None else float(seconds)),
+        sim_config=cfg.env.sim_config(),
     )
-    controller = torch_controller(actor)
     tilts = RunningEta()
     falls = 0
     drift = 0.0

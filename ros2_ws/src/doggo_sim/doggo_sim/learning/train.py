@@ -126,7 +126,7 @@ def _parser() -> argparse.ArgumentParser:
         "--config",
         type=Path,
         default=DEFAULT_CONFIG_PATH if DEFAULT_CONFIG_PATH.exists() else None,
-        help="training config (default: the committed config/train.yaml)",
+        help="training config (default: config/scratch_rig.yaml, SAC from scratch)",
     )
     run_dir = Path("runs") / time.strftime("sac-%Y%m%d-%H%M%S")
     cli.add_output_dir(ap, "--run-dir", run_dir, "the directory the run writes")

@@ -1,10 +1,14 @@
-"""The trainer's configuration: typed sections whose defaults are the committed ``train.yaml``.
+"""The trainer's configuration: typed sections whose defaults are ``warm_start_level.yaml``'s
+values, except that a config without ``demonstrations:`` has none.
 
 ``load_config(path, overrides)`` = these defaults <- the YAML file <- overrides, every key at
 every level checked (:class:`~doggo_sim.learning.typed_config.ConfigError` names a wrong one).
 The sections follow the YAML: ``env`` (the training condition, noise and reward shaping, flat as
 in the file), ``curriculum``, ``randomization``, ``sac``, ``eval``, ``demonstrations``.
-``tests`` check that ``TrainConfig()`` equals the committed file, so the two cannot drift.
+A file may start from another (``extends: PARENT.yaml``) and hold only what it changes.
+``tests`` check that ``TrainConfig()`` equals the committed warm-start file but for its
+demonstrations, so the two cannot drift.  ``train`` without ``--config`` runs
+:data:`DEFAULT_CONFIG_PATH`, the bundled file's from-scratch first stage.
 """
 
 from __future__ import annotations
@@ -16,12 +20,17 @@ from typing import Any, ClassVar
 
 import yaml
 
-from doggo_sim.experiments.baselines import LevelGains
+from doggo_sim.control.level import LevelGains
 from doggo_sim.learning import env_config
 from doggo_sim.learning.curriculum import CurriculumConfig
 from doggo_sim.learning.typed_config import ConfigError, as_dict, merged
+from doggo_sim.physics.world import SimConfig
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "train.yaml"
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+#: What ``train`` runs without ``--config``: SAC from scratch with the rig's randomisation.
+DEFAULT_CONFIG_PATH = CONFIG_DIR / "scratch_rig.yaml"
+#: The LEVEL warm-start route, every key written out (the dataclass defaults' mirror).
+WARM_START_CONFIG_PATH = CONFIG_DIR / "warm_start_level.yaml"
 
 
 @dataclass(frozen=True)
@@ -51,6 +60,12 @@ class EnvSettings:
     ramp_episode_rate_deg_s: tuple[float, float] = (2.0, 5.0)
     #: The tilt ramp episodes hold at (``DisturbanceConfig.ramp_episode_limit_deg``).
     ramp_episode_limit_deg: tuple[float, float] | None = None
+    #: The physics engine of the training and evaluation envs (``physics.engine.ENGINES``).
+    engine: str = "pybullet"
+
+    def sim_config(self) -> SimConfig:
+        """The physics of the envs: the default world on :attr:`engine`."""
+        return SimConfig(engine=self.engine)
 
     def disturbance_config(
         self, condition: tuple[float, float] | None = None
@@ -66,8 +81,8 @@ class EnvSettings:
         return replace(
             self.disturbance_config(),
             ramp_episode_fraction=self.ramp_episode_fraction,
-            ramp_episode_rate_deg_s=tuple(self.ramp_episode_rate_deg_s),
-            ramp_episode_limit_deg=None
+            ramp_episode_rate_deg_s=tuple(self.ramp_episode_rate_deg_s),  # type: ignore[arg-type]  # a pair
+            ramp_episode_limit_deg=None  # type: ignore[arg-type]  # a pair, as above
             if self.ramp_episode_limit_deg is None
             else tuple(self.ramp_episode_limit_deg),
         )
@@ -93,6 +108,7 @@ class EnvSettings:
         return env_config.EpisodeConfig(seconds=self.episode_seconds, max_drift_m=self.max_drift_m)
 
     def __post_init__(self) -> None:
+        self.sim_config()
         self.disturbance_config()
         self.reward_config()
         self.noise_config()
@@ -200,7 +216,7 @@ class DemonstrationSettings:
     """``demonstrations:``: the warm start (LEVEL's transitions in the replay buffer before
     SAC starts, behaviour cloning of the actor, critic-only updates)."""
 
-    controller: str | None = "level"  #: "level" or None (no warm start)
+    controller: str | None = None  #: "level" or None (no warm start): named, never implied
     steps: int = 20_000
     action_noise: float = 0.3
     bc_steps: int = 3000
@@ -258,14 +274,43 @@ class TrainConfig:
 
 
 def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> TrainConfig:
-    """Defaults <- YAML file <- overrides, every key checked (ConfigError names a bad one)."""
-    cfg = TrainConfig()
-    if path is not None:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-        if not isinstance(data, dict):
-            raise ConfigError(f"{path}: a training config must be a mapping")
-        try:
-            cfg = merged(cfg, data)
-        except ConfigError as exc:
-            raise ConfigError(f"{path}: {exc}") from None
+    """Defaults <- YAML file (after the files it ``extends``) <- overrides, every key checked
+    (ConfigError names a bad one and the file it is in)."""
+    cfg = TrainConfig() if path is None else _load_file(Path(path), ())
     return merged(cfg, overrides or {})
+
+
+def read_config_file(path: Path) -> dict[str, Any]:
+    """One config file as a mapping (``extends`` still in it); ConfigError on bad YAML."""
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        at = f" (line {where.line + 1}, column {where.column + 1})" if where else ""
+        raise ConfigError(f"{path}: not valid YAML{at}: {getattr(exc, 'problem', exc)}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a training config must be a mapping")
+    return data
+
+
+def _load_file(path: Path, chain: tuple[Path, ...]) -> TrainConfig:
+    """A file's config: ``extends: PARENT`` (a path relative to the file) is resolved first,
+    then the file's own keys replace the parent's, so a stage holds only what it changes."""
+    resolved = path.resolve()
+    if resolved in chain:
+        loop = " -> ".join(p.name for p in (*chain, resolved))
+        raise ConfigError(f"{path}: 'extends' loops back ({loop})")
+    data = read_config_file(path)
+    parent = data.pop("extends", None)
+    if parent is None:
+        base = TrainConfig()
+    elif not isinstance(parent, str) or not parent:
+        raise ConfigError(f"{path}: 'extends' must name a config file, got {parent!r}")
+    elif not (path.parent / parent).is_file():
+        raise ConfigError(f"{path}: 'extends' names {parent}, which is not a file")
+    else:
+        base = _load_file(path.parent / parent, (*chain, resolved))
+    try:
+        return merged(base, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None

@@ -14,9 +14,12 @@ import types
 import typing
 from collections.abc import Mapping
 from functools import cache
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")
 
 
 class ConfigError(ValueError):
@@ -48,7 +51,8 @@ def _convert(tp: Any, value: Any, key: str, current: Any = None) -> Any:
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, Mapping):
             raise ConfigError(f"{key}: expected a mapping, got {value!r}")
-        return merged(current if current is not None else tp(), value, f"{key}.")
+        base = current if current is not None else tp()  # type: ignore[operator]  # tp: a class
+        return merged(base, value, f"{key}.")
     if origin in (tuple, list):
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{key}: expected a list, got {value!r}")
@@ -78,7 +82,7 @@ def merged(base: T, data: Mapping[str, Any], prefix: str = "") -> T:
     """``base`` with the settings of ``data`` (nested, checked; see the module docstring)."""
     if not isinstance(data, Mapping):
         raise ConfigError(f"{prefix.rstrip('.') or 'config'}: expected a mapping, got {data!r}")
-    names = {f.name for f in dataclasses.fields(base)}  # type: ignore[arg-type]
+    names = {f.name for f in dataclasses.fields(base)}
     unknown = [k for k in data if k not in names]
     if unknown:
         raise ConfigError(
@@ -89,7 +93,7 @@ def merged(base: T, data: Mapping[str, Any], prefix: str = "") -> T:
     hints = _hints(type(base))
     changes = {k: _convert(hints[k], v, f"{prefix}{k}", getattr(base, k)) for k, v in data.items()}
     try:
-        return dataclasses.replace(base, **changes)  # type: ignore[type-var]
+        return dataclasses.replace(base, **changes)
     except ConfigError:
         raise
     except (TypeError, ValueError) as exc:  # the dataclass's own checks

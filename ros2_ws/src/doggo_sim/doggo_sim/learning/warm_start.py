@@ -13,7 +13,7 @@ from stable_baselines3 import SAC
 
 from doggo_policy import contract
 from doggo_policy.policy_file import observation_normalization
-from doggo_sim.experiments.baselines import LevelController
+from doggo_sim.control.level import LevelController
 from doggo_sim.learning.sac_model import policy_observation
 from doggo_sim.learning.train_config import TrainConfig
 
@@ -70,7 +70,7 @@ def install_bc_term(model: SAC, cfg: TrainConfig, demos_path: Path) -> None:
     if weight <= 0.0 or not demos_path.exists():
         return
     with np.load(demos_path) as d:
-        model.actor.optimizer = BCRegularizedOptimizer(  # type: ignore[assignment]
+        model.actor.optimizer = BCRegularizedOptimizer(  # type: ignore[assignment]  # a wrapper with the Optimizer interface
             model, model.actor.optimizer, d["observations"], d["actions"], weight, model.batch_size
         )
 
@@ -92,7 +92,7 @@ def _collect(
         noise = demo.action_noise * rng.standard_normal(clean.shape)
         a = np.clip(clean + noise, -0.999, 0.999)
         nxt, r, term, trunc, _ = env.step(a)
-        model.replay_buffer.add(
+        model.replay_buffer.add(  # type: ignore[union-attr]  # SAC made its buffer in __init__
             obs[None],
             nxt[None],
             a[None].astype(np.float32),

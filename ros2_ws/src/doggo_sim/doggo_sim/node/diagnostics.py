@@ -51,9 +51,10 @@ class SimDiagnostics:
         """One status of the run's :func:`~doggo_sim.node.summary.run_summary`, the current
         robot and bench tilts and the node's ``settings`` (name -> value), stamped sim time."""
         counts = (c.lockstep_timeouts, c.bad_commands, c.falls)
-        problems = _problems(
-            *(n - o for n, o in zip(counts, self._counts, strict=True)), c.last_bad
+        new_timeouts, new_bad, new_falls = (
+            n - o for n, o in zip(counts, self._counts, strict=True)
         )
+        problems = _problems(new_timeouts, new_bad, new_falls, c.last_bad)
         self._counts = counts
         if not c.started:
             level, message = ros_util.WARN, "waiting for the controller to connect"

@@ -17,9 +17,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from doggo_policy import contract
+from doggo_sim.physics.frames import rotation_matrix
 
 if TYPE_CHECKING:
-    from doggo_sim.physics.world import DoggoWorld
+    from doggo_sim.physics.engine import World
 
 GRAVITY_M_S2 = 9.81
 #: Covariance diagonal of exact simulated quantities (REP-145: known, not "unknown" zeros).
@@ -29,7 +30,8 @@ YAW_VARIANCE = 1e6
 
 
 def _rotation(bullet, quat: tuple[float, ...]) -> np.ndarray:
-    return np.array(bullet.getMatrixFromQuaternion(quat)).reshape(3, 3)
+    """The rotation matrix of quaternion (x, y, z, w): PyBullet's where the world has one."""
+    return rotation_matrix(quat, bullet)
 
 
 def _exact_covariance() -> list[float]:
@@ -38,7 +40,7 @@ def _exact_covariance() -> list[float]:
     return [v, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0, v]
 
 
-def _orientation_covariance(quat: tuple[float, float, float, float], obs_noise: float) -> list:
+def _orientation_covariance(quat: tuple[float, ...], obs_noise: float) -> list:
     """The observation noise model on roll and pitch (multiplicative ``obs_noise``), yaw free."""
     qx, qy, qz, qw = quat
     roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
@@ -79,11 +81,11 @@ class SensorMessages:
         self._js.name = list(contract.JOINT_NAMES)
         self._bench_js = JointState()
         self._bench_js.name = list(contract.BENCH_ACTUATOR_NAMES)
-        self._prev_trunk_vel = np.zeros(3)
-        self._prev_platform_vel = np.zeros(3)
+        self._prev_trunk_vel: np.ndarray = np.zeros(3)
+        self._prev_platform_vel: np.ndarray = np.zeros(3)
         self._prev_strokes = np.zeros(3)
 
-    def restart(self, world: DoggoWorld) -> None:
+    def restart(self, world: World) -> None:
         """Start the finite differences from the world's current state (a new episode)."""
         self._prev_trunk_vel = np.asarray(world.trunk_velocity()[0], dtype=float)
         self._prev_platform_vel = np.asarray(world.platform_state()[2], dtype=float)
@@ -96,18 +98,24 @@ class SensorMessages:
         return self._clock
 
     def trunk_imu(
-        self, world: DoggoWorld, obs: np.ndarray, obs_noise: float, sec: int, nanosec: int
+        self, world: World, obs: np.ndarray, obs_noise: float, sec: int, nanosec: int
     ) -> Imu:
         """``/imu/data``: the observation's quaternion (noise included), true rates and force."""
         _, t_quat = world.trunk_pose()
-        t_lin, t_ang = world.trunk_velocity()
-        t_lin = np.asarray(t_lin, dtype=float)
+        t_lin_world, t_ang = world.trunk_velocity()
+        t_lin = np.asarray(t_lin_world, dtype=float)
         imu = self._imu
         imu.header.stamp.sec, imu.header.stamp.nanosec = sec, nanosec
         quat = tuple(float(v) for v in obs[contract.OBS_QUATERNION])
         o = imu.orientation
         o.x, o.y, o.z, o.w = quat
-        self._fill_vectors(imu, _rotation(world.bullet, t_quat), t_ang, t_lin, self._prev_trunk_vel)
+        self._fill_vectors(
+            imu,
+            _rotation(getattr(world, "bullet", None), t_quat),
+            t_ang,
+            t_lin,
+            self._prev_trunk_vel,
+        )
         imu.orientation_covariance = _orientation_covariance(quat, obs_noise)
         self._prev_trunk_vel = t_lin
         return imu
@@ -121,21 +129,25 @@ class SensorMessages:
         js.effort = obs[contract.OBS_EFFORT].tolist()
         return js
 
-    def bench_imu(self, world: DoggoWorld, sec: int, nanosec: int) -> Imu:
+    def bench_imu(self, world: World, sec: int, nanosec: int) -> Imu:
         """``/bench/imu``: the platform's orientation, body-frame rates and specific force."""
-        _, p_quat, p_lin, p_ang = world.platform_state()
-        p_lin = np.asarray(p_lin, dtype=float)
+        _, p_quat, p_lin_world, p_ang = world.platform_state()
+        p_lin = np.asarray(p_lin_world, dtype=float)
         bench = self._bench_imu
         bench.header.stamp.sec, bench.header.stamp.nanosec = sec, nanosec
         q = bench.orientation
         q.x, q.y, q.z, q.w = (float(v) for v in p_quat)
         self._fill_vectors(
-            bench, _rotation(world.bullet, p_quat), p_ang, p_lin, self._prev_platform_vel
+            bench,
+            _rotation(getattr(world, "bullet", None), p_quat),
+            p_ang,
+            p_lin,
+            self._prev_platform_vel,
         )
         self._prev_platform_vel = p_lin
         return bench
 
-    def bench_joint_states(self, world: DoggoWorld, sec: int, nanosec: int) -> JointState:
+    def bench_joint_states(self, world: World, sec: int, nanosec: int) -> JointState:
         """``/bench/joint_states``: the 3 actuator strokes [m] and their velocities [m/s]."""
         strokes = np.asarray(world.bench_strokes(), dtype=float)
         bjs = self._bench_js
@@ -149,7 +161,7 @@ class SensorMessages:
         self,
         msg: Imu,
         rot: np.ndarray,
-        ang_world: tuple[float, float, float],
+        ang_world: tuple[float, ...],
         lin_world: np.ndarray,
         prev_lin_world: np.ndarray,
     ) -> None:

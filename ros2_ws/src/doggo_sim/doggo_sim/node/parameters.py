@@ -24,7 +24,7 @@ EVALUATE_DEFAULTS = RunSpec(100.0, 90.0, "EG", 0, 30.0)
 BENCH_PARAMETERS = ("disturbance", "delta_deg_s", "epsilon_deg", "amplitude_m", "noise_m")
 #: Parameters fixed at start.
 READ_ONLY = frozenset(
-    {"seed", "episode_seconds", "start_delay_s", "wait_for_nodes", "summary_json"}
+    {"seed", "episode_seconds", "start_delay_s", "wait_for_nodes", "summary_json", "engine"}
 )
 #: Parameters of a fixed ROS type; every other one takes any type and is checked here.
 STATICALLY_TYPED = frozenset({"lockstep", "wait_for_nodes"})
@@ -54,6 +54,7 @@ class SimNodeConfig:
     wait_for_nodes: tuple[str, ...] = ()
     diagnostics_period_s: float = 1.0
     summary_json: str = ""
+    engine: str = EVALUATE_DEFAULTS.engine  #: the physics engine (``pybullet``, ``mujoco``)
 
 
 def descriptor(name: str) -> ParameterDescriptor:
@@ -102,6 +103,9 @@ def non_negative(name: str, value: object) -> float:
 def config_from_values(values: Mapping[str, Any]) -> SimNodeConfig:
     """The declared parameter values (by name) checked into a config; ``ValueError`` or
     ``TypeError`` on the first bad one.  The bench profile itself is checked by the env."""
+    from doggo_sim.physics.engine import check_engine
+
+    engine = check_engine(str(values["engine"]))
     seed = int(values["seed"])
     episode_s = float(values["episode_seconds"])
     if not (math.isfinite(episode_s) and episode_s >= 0.0):
@@ -118,6 +122,7 @@ def config_from_values(values: Mapping[str, Any]) -> SimNodeConfig:
         timing[name] = (positive if name in _POSITIVE else non_negative)(name, values[name])
     # Keyword arguments are evaluated in order: the checks run in the order written here.
     return SimNodeConfig(
+        engine=engine,
         seed=seed,
         episode_seconds=episode_s,
         **timing,
@@ -173,6 +178,6 @@ def parse_change(params: Sequence[Parameter], profile_cfg: ProfileConfig) -> Par
             other[name] = value
     profile = None
     if bench:
-        profile = replace(profile_cfg, **bench)
+        profile = replace(profile_cfg, **bench)  # type: ignore[arg-type]  # each value checked above
         validate(profile)
     return ParameterChange(bench, other, profile)

@@ -62,6 +62,8 @@ forces); the next env reset also uses the new settings.
 exits 0; SIGINT / SIGTERM stop it at any time (exit 0).  ``summary_json`` writes the run's
 counters and the in-sim tilt means (ground-truth tilts, as ``evaluate`` computes them).
 ``executor`` (read-only): ``events`` (default, rclpy's C++ EventsExecutor) or ``single``.
+``engine`` (read-only): the physics engine, ``pybullet`` (default) or ``mujoco``; an unknown
+name stops the node at start (exit 2).
 
 The pieces, one job each: :mod:`~doggo_sim.node.parameters` (the parameters, their defaults and
 checks), :mod:`~doggo_sim.node.scheduling` (start-up, lockstep / real-time periods, the run's
@@ -187,10 +189,10 @@ class SimNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         if change.profile is not None:
             self._apply_profile(change.profile)
-        self.cfg = replace(self.cfg, **change.config_fields())  # type: ignore[arg-type]
+        self.cfg = replace(self.cfg, **change.config_fields())  # type: ignore[arg-type]  # replace() checks the fields
         noise = {k: v for k, v in change.other.items() if k in ("obs_noise", "action_noise")}
         if noise:
-            self.env.noise = replace(self.env.noise, **noise)  # type: ignore[arg-type]
+            self.env.noise = replace(self.env.noise, **noise)  # type: ignore[arg-type]  # floats, checked in parameters.py
         if "duration_s" in change.other:
             self.stepper.set_duration(self.cfg.duration_s)
         changes = change.describe()

@@ -35,6 +35,7 @@ def build_env(cfg: SimNodeConfig) -> DoggoBalanceEnv:
         action_noise=cfg.action_noise,
         amplitude_m=cfg.amplitude_m,
         noise_m=cfg.noise_m,
+        engine=cfg.engine,
     )
     return spec_env(spec)
 

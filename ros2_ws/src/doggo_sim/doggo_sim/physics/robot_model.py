@@ -96,18 +96,25 @@ def _inertial(m: float, xyz: tuple[float, float, float], ixx: float, iyy: float,
     )
 
 
-def _rod_link(name: str, length: float, mass: float, radius: float, extra_iyy: float) -> str:
-    """A rod along the link frame's +x (or -x for negative length)."""
-    cx = length / 2.0
+def rod_inertia(
+    length: float, mass: float, radius: float, extra_iyy: float
+) -> tuple[float, float, float]:
+    """Principal inertias (ixx, iyy, izz) [kg m^2] of a link rod along x about its centre,
+    ``extra_iyy`` (the rotor's reflected inertia) added about the joint (y) axis."""
     i_long = mass * radius * radius / 2.0
     i_trans = mass * (3 * radius * radius + length * length) / 12.0
-    box = f'<box size="{abs(length):.5f} {2 * radius:.5f} {2 * radius:.5f}"/>'
-    visual = f'<visual><origin xyz="{cx:.5f} 0 0"/><geometry>{box}</geometry></visual>'
     # The rotor's reflected inertia acts about the joint (y) axis; spread half of it onto x and
     # z as well so the tensor keeps the triangle inequality PyBullet checks.
     iyy = i_trans + extra_iyy
-    ixx = max(i_long, iyy / 2.0 + 1e-9)
-    izz = max(i_trans, iyy / 2.0 + 1e-9)
+    return max(i_long, iyy / 2.0 + 1e-9), iyy, max(i_trans, iyy / 2.0 + 1e-9)
+
+
+def _rod_link(name: str, length: float, mass: float, radius: float, extra_iyy: float) -> str:
+    """A rod along the link frame's +x (or -x for negative length)."""
+    cx = length / 2.0
+    box = f'<box size="{abs(length):.5f} {2 * radius:.5f} {2 * radius:.5f}"/>'
+    visual = f'<visual><origin xyz="{cx:.5f} 0 0"/><geometry>{box}</geometry></visual>'
+    ixx, iyy, izz = rod_inertia(length, mass, radius, extra_iyy)
     return (
         f'<link name="{name}">'
         + _inertial(mass, (cx, 0.0, 0.0), ixx, iyy, izz)

@@ -40,7 +40,7 @@ class Scene:
 
 @cache
 def _urdf_file(kind: str, params: RobotParams | BenchParams) -> str:
-    text = robot_urdf(params) if kind == "robot" else bench_urdf(params)  # type: ignore[arg-type]
+    text = robot_urdf(params) if kind == "robot" else bench_urdf(params)  # type: ignore[arg-type]  # kind picks the params type
     fd, path = tempfile.mkstemp(prefix=f"doggo_{kind}_", suffix=".urdf")
     with os.fdopen(fd, "w") as f:
         f.write(text)

@@ -20,16 +20,16 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from bench_driver.profiles import BenchGeometry, DisturbanceProfile, ProfileConfig, platform_pose
+from bench_driver.profiles import BenchGeometry, DisturbanceProfile, ProfileConfig
 from doggo_policy import contract
 from doggo_policy.actuator import ODRIVE, ODriveSettings
-from doggo_policy.kinematics import foot_position, motors_to_leg
-from doggo_policy.metrics import tilt_from_quaternion
+from doggo_policy.kinematics import foot_position
 from doggo_sim.physics.actuator_model import EncoderModel, LinkActuator
 from doggo_sim.physics.bullet import bullet_client, client, pb
 from doggo_sim.physics.feet import FootGeometry
 from doggo_sim.physics.robot_model import BenchParams, RobotParams, knee_angles
 from doggo_sim.physics.scene import foot_contact, load_scene
+from doggo_sim.physics.world_base import WorldBase, checked_targets
 
 
 @dataclass(frozen=True)
@@ -57,8 +57,13 @@ class SimConfig:
     robot: RobotParams = field(default_factory=RobotParams)
     bench: BenchParams = field(default_factory=BenchParams)
     bench_geometry: BenchGeometry = field(default_factory=BenchGeometry)
+    #: The physics engine (:data:`doggo_sim.physics.engine.ENGINES`); PyBullet trained the policy.
+    engine: str = "pybullet"
 
     def __post_init__(self) -> None:
+        from doggo_sim.physics.engine import check_engine
+
+        check_engine(self.engine)
         if not (self.control_rate_hz > 0 and math.isfinite(self.control_rate_hz)):
             raise ValueError(f"control_rate_hz must be > 0, got {self.control_rate_hz}")
         if int(self.physics_substeps) < 1:
@@ -91,7 +96,10 @@ class SimConfig:
 
     def digest(self) -> str:
         """Short hash of every setting of this physics (keys caches of sim-trained models)."""
-        text = json.dumps(asdict(self), sort_keys=True, default=str)
+        settings = asdict(self)
+        if settings["engine"] == "pybullet":  # the digests from before the engine seam
+            del settings["engine"]
+        text = json.dumps(settings, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
     def description(self) -> dict[str, object]:
@@ -118,11 +126,19 @@ class SimConfig:
             "trunk_mass_kg": self.robot.trunk_mass_kg,
             "foot_contact_stiffness_n_per_m": self.robot.foot_contact_stiffness_n_per_m,
             "foot_contact_damping_n_s_per_m": self.robot.foot_contact_damping_n_s_per_m,
+            **self._engine_description(),
         }
 
+    def _engine_description(self) -> dict[str, str]:
+        """The engine and its version, named where it is not PyBullet (the default's
+        description stays what it was before the engine seam)."""
+        if self.engine == "pybullet":
+            return {}
+        from doggo_sim.physics.engine import engine_version
 
-_LOWER = np.array(contract.JOINT_LOWER_RAD)
-_UPPER = np.array(contract.JOINT_UPPER_RAD)
+        return {"engine": self.engine, "engine_version": engine_version(self.engine)}
+
+
 _BENCH_FORCES = [5000.0, 2000.0, 2000.0]  #: z [N], pitch and roll [N·m] drive limits
 _BENCH_GAINS = [0.9, 0.9, 0.9]
 _BENCH_VEL_GAINS = [1.0, 1.0, 1.0]
@@ -134,12 +150,7 @@ def _positions_velocities(states: list) -> tuple[np.ndarray, np.ndarray]:
     return arr[:, 0], arr[:, 1]
 
 
-def _smoothstep(x: float) -> float:
-    x = min(1.0, max(0.0, x))
-    return x * x * (3.0 - 2.0 * x)
-
-
-class DoggoWorld:
+class DoggoWorld(WorldBase):
     """One PyBullet client holding the robot and the bench."""
 
     def __init__(self, cfg: SimConfig | None = None, gui: bool = False) -> None:
@@ -232,16 +243,6 @@ class DoggoWorld:
             self._p.changeDynamics(self.robot, a, lateralFriction=foot_friction)
 
     # ----------------------------------------------------------------------------------------
-    def _bench_targets(self, t: float) -> np.ndarray:
-        """Platform joint targets (z, pitch, roll) at time t."""
-        strokes = self.profile.strokes(0.0 if self.frozen else t)
-        if self.profile.cfg.mode in ("sine", "random") and self.cfg.fade_in_s > 0:
-            env = _smoothstep(t / self.cfg.fade_in_s)
-            strokes = tuple(s * env for s in strokes)
-        self._strokes = strokes
-        z, roll, pitch = platform_pose(strokes, self.cfg.bench_geometry)
-        return np.array([z, pitch, roll])
-
     def reset(
         self,
         profile: DisturbanceProfile | None = None,
@@ -286,23 +287,9 @@ class DoggoWorld:
         self._dq_prev = [0.0] * contract.NUM_JOINTS
         self._measure()
 
-    def start_disturbance(self, profile: DisturbanceProfile | None = None) -> None:
-        """Start (or restart) the profile from its time zero now; the robot keeps its state."""
-        if profile is not None:
-            self.profile = profile
-        self.frozen = False
-        self.t = 0.0
-        self._bench_next = self._bench_targets(0.0)
-
     def step(self, targets: np.ndarray | list[float] | tuple[float, ...]) -> None:
         """Advance one control period holding the given joint targets [rad] (clamped)."""
-        tgt = np.asarray(targets, dtype=float)
-        if tgt.shape != (contract.NUM_JOINTS,):
-            raise ValueError(f"expected {contract.NUM_JOINTS} joint targets, got shape {tgt.shape}")
-        if not np.all(np.isfinite(tgt)):
-            raise ValueError(f"non-finite joint targets {tgt.tolist()}")
-        tgt = np.minimum(np.maximum(tgt, _LOWER), _UPPER)
-        self.targets = tgt
+        self.targets = tgt = checked_targets(targets)
         # The hot loop runs on Python floats (8 joints: cheaper than numpy's per-call cost) and
         # calls the pybullet module directly with the client id (the BulletClient wrapper
         # builds a functools.partial on every attribute access).
@@ -398,17 +385,10 @@ class DoggoWorld:
         s = self._p.getLinkState(self.bench, self.platform_link, computeLinkVelocity=1)
         return s[4], s[5], s[6], s[7]
 
-    def bench_strokes(self) -> tuple[float, float, float]:
-        """The three actuator strokes [m] commanded for the current period."""
-        return self._strokes
-
-    def tilt_robot(self) -> float:
-        """theta_z of the trunk [rad]."""
-        return tilt_from_quaternion(self.trunk_pose()[1])
-
-    def tilt_bench(self) -> float:
-        """theta_z of the platform [rad]."""
-        return tilt_from_quaternion(self.platform_orientation())
+    def bench_joint_positions(self) -> tuple[float, float, float]:
+        """The platform's z [m], pitch and roll [rad] as its joints stand now."""
+        z, pitch, roll = (s[0] for s in self._p.getJointStates(self.bench, self.bench_ids))
+        return z, pitch, roll
 
     def platform_orientation(self) -> tuple[float, float, float, float]:
         """Platform orientation (x, y, z, w) in the world."""
@@ -431,11 +411,6 @@ class DoggoWorld:
     def feet_in_contact(self) -> int:
         """How many feet touch the platform."""
         return self.feet.feet_in_contact()
-
-    def leg_coordinates(self) -> list[tuple[float, float]]:
-        """(theta, gamma) of each leg from the current joint positions."""
-        q, _, _ = self.joint_states()
-        return [motors_to_leg(q[2 * i], q[2 * i + 1]) for i in range(len(contract.LEG_NAMES))]
 
     @property
     def bullet(self) -> bullet_client.BulletClient:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -80,10 +80,15 @@ def robustness(
     return out
 
 
+def logged(r: RunResult) -> dict[str, list[float]]:
+    """The time series of a report run (the report logs every run's; None only elsewhere)."""
+    return cast(dict[str, list[float]], r.series)
+
+
 def sample_eta(r: RunResult, ref: RunResult | None = None, min_ref_deg: float = 0.0) -> np.ndarray:
     """Per-sample eta [%] of a run against its bench (ref None) or against a CG run (Eq. 9/10)."""
-    rob = np.asarray(r.series["robot"])
-    base = np.asarray(r.series["bench"] if ref is None else ref.series["robot"])
+    rob = np.asarray(logged(r)["robot"])
+    base = np.asarray(logged(r)["bench"] if ref is None else logged(ref)["robot"])
     n = min(len(rob), len(base))
     rob, base = rob[:n], base[:n]
     ok = base > max(min_ref_deg, 1e-9)
@@ -92,7 +97,7 @@ def sample_eta(r: RunResult, ref: RunResult | None = None, min_ref_deg: float = 
 
 def _pooled(tab: Tab, group: str, key: str) -> np.ndarray:
     return np.concatenate(
-        [np.asarray(r.series[key]) for k, r in tab.items() if k[2] == group] or [np.zeros(0)]
+        [np.asarray(logged(r)[key]) for k, r in tab.items() if k[2] == group] or [np.zeros(0)]
     )
 
 

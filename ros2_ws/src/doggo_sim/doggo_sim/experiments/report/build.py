@@ -78,7 +78,7 @@ def run_all(
     order = [(name, i) for name in RUN_ORDER for i in range(len(exps[name]))]
     flat = [exps[name][i] for name, i in order]
     results = run_specs(flat, workers, progress, ray_address)
-    by: Runs = {k: [None] * len(v) for k, v in exps.items()}  # type: ignore[misc]
+    by: Runs = {k: [None] * len(v) for k, v in exps.items()}  # type: ignore[list-item]  # all set below
     for (name, i), r in zip(order, results, strict=True):
         by[name][i] = r
     for name in ("table", "random", "real"):
@@ -149,11 +149,12 @@ def build(
     ref19_model: str | None = None,
     rig_table4: list[dict[str, Any]] | None = None,
     latency_steps: int = 0,
+    engine: str = "pybullet",
 ) -> dict[str, Any]:
     """Run every experiment and write the report folder; returns the report.json document."""
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    exps = plan(seconds, seed, policy, quick, ref19_model, latency_steps)
+    exps = plan(seconds, seed, policy, quick, ref19_model, latency_steps, engine)
     by, flat, results = run_all(exps, workers, progress, ray_address)
     wall = time.perf_counter() - t0
     md_parts, data = write_tables(out, exps, by, rig_table4)
@@ -161,10 +162,12 @@ def build(
     settings = {"seconds": seconds, "seed": seed, "quick": quick, "policy": policy}
     settings |= {"ref19_model": results_ref19(flat), "latency_steps": latency_steps}
     settings |= {"workers": workers, "ray_address": ray_address, "runs": len(flat)}
-    doc = {"settings": {**settings, "wall_s": wall}, "sim": sim_description(), **data}
+    if engine != "pybullet":  # the default's settings stay as they were before --engine
+        settings["engine"] = engine
+    doc = {"settings": {**settings, "wall_s": wall}, "sim": sim_description(engine), **data}
     (out / "report.json").write_text(json.dumps(doc, indent=1, default=clean))
     runs = {"specs": [asdict(s) for s in flat]}
-    runs |= results_json([replace(r, series=None) for r in results])
+    runs |= results_json([replace(r, series=None) for r in results], engine)
     (out / "runs.json").write_text(json.dumps(runs, indent=1))
     write_summary(out, doc, md_parts)
     return doc
@@ -182,6 +185,7 @@ def parser() -> argparse.ArgumentParser:
     cli.add_seed(ap)
     cli.add_workers(ap)
     cli.add_latency(ap)
+    cli.add_engine(ap)
     ap.add_argument("--ref19-model", help="REF19 model file (default: trained once, cached)")
     ap.add_argument(
         "--rig-table4", type=Path, help="rig_table4's JSON: Table 4 on the emulated rig as well"
@@ -204,12 +208,15 @@ def main(argv: list[str] | None = None) -> int:
         rig = load_rig_table4(args.rig_table4) if args.rig_table4 else None
         if args.latency_steps > MAX_LATENCY_STEPS:
             raise ValueError(f"--latency-steps must be in [0, {MAX_LATENCY_STEPS}]")
+        from doggo_sim.physics.engine import check_engine
+
+        check_engine(args.engine)
     except ValueError as exc:
         print(f"report: error: {exc}", file=sys.stderr)
         return 2
     doc = build(args.out_dir, seconds, policy, args.quick, args.seed, args.workers,
                 args.ray_address, not args.no_progress, args.ref19_model, rig,
-                args.latency_steps)  # fmt: skip
+                args.latency_steps, args.engine)  # fmt: skip
     print((args.out_dir / "summary.md").read_text().split("## Group means")[0])
     s = doc["settings"]
     print(f"report written to {args.out_dir} ({s['runs']} runs, {s['wall_s']:.0f} s)")

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from doggo_sim.experiments.evaluate import GROUPS, RunResult, RunSpec
-from doggo_sim.experiments.report.aggregate import Tab, sample_eta
+from doggo_sim.experiments.report.aggregate import Tab, logged, sample_eta
 from doggo_sim.experiments.report.plan import CONTROLLED, RAMP_RATES, ROBUST_VARIANTS
 
 COLORS = {
@@ -43,12 +43,12 @@ def fig6(out: Path, tab: Tab, cond: tuple[float, float]) -> None:
         r = tab.get((*cond, g))
         if r is None:
             continue
-        t = np.asarray(r.series["t"])
-        y = np.asarray(r.series["bench" if g == "PF" else "robot"])
+        t = np.asarray(logged(r)["t"])
+        y = np.asarray(logged(r)["bench" if g == "PF" else "robot"])
         a.plot(t, y, label=g, color=COLORS[g], lw=1)
         if g != "PF":
-            b.plot(r.series["bench"], r.series["robot"], ".", ms=1, color=COLORS[g], label=g)
-    lim = max([max(tab[k].series["bench"] or [1]) for k in tab if k[:2] == cond] + [1])
+            b.plot(logged(r)["bench"], logged(r)["robot"], ".", ms=1, color=COLORS[g], label=g)
+    lim = max([max(logged(tab[k])["bench"] or [1]) for k in tab if k[:2] == cond] + [1])
     b.plot([0, lim], [0, lim], "k--", lw=0.8)
     a.set(xlabel="t (s)", ylabel="θz (°)", title=f"δ={cond[0]:g}°/s, ε={cond[1]:g}°")
     b.set(xlabel="θz,PF (°)", ylabel="θz,robot (°)", title="balance vs bench tilt")
@@ -78,8 +78,8 @@ def fig7(out: Path, tab: Tab) -> None:
         if not runs:
             continue
         xs, ys = _binned(
-            np.concatenate([r.series["bench"] for r in runs]),
-            np.concatenate([r.series["robot"] for r in runs]),
+            np.concatenate([logged(r)["bench"] for r in runs]),
+            np.concatenate([logged(r)["robot"] for r in runs]),
             edges,
         )
         a.plot(xs, ys, "o-", ms=3, color=COLORS[g], label=g)
@@ -156,9 +156,9 @@ def fig_ramp(out: Path, ramp: list[RunResult], specs: list[RunSpec]) -> None:
             if s.ramp_rate_deg_s != rate:
                 continue
             if not bench_done:
-                ax.plot(r.series["t"], r.series["bench"], "k", lw=1, label="PF (bench)")
+                ax.plot(logged(r)["t"], logged(r)["bench"], "k", lw=1, label="PF (bench)")
                 bench_done = True
-            ax.plot(r.series["t"], r.series["robot"], color=COLORS[r.group], lw=1, label=r.group)
+            ax.plot(logged(r)["t"], logged(r)["robot"], color=COLORS[r.group], lw=1, label=r.group)
             if r.fell and r.fell_at_s is not None:
                 ax.plot(r.fell_at_s, r.bench_tilt_at_fall_deg, "x", color=COLORS[r.group], ms=10)
         ax.set(xlabel="t (s)", ylabel="θz (°)", title=f"ramp {rate:g}°/s (x: bench tilt at fall)")
@@ -171,8 +171,8 @@ def fig_random(out: Path, runs: list[RunResult]) -> None:
     """Fig. 19: the random Euler-angle bench's runs over time."""
     fig, ax = _plt().subplots(figsize=(11, 3.5))
     for r in runs:
-        y = r.series["bench" if r.group == "PF" else "robot"]
-        ax.plot(r.series["t"], y, color=COLORS[r.group], lw=1, label=r.group)
+        y = logged(r)["bench" if r.group == "PF" else "robot"]
+        ax.plot(logged(r)["t"], y, color=COLORS[r.group], lw=1, label=r.group)
     ax.set(xlabel="t (s)", ylabel="θz (°)", title="random Euler-angle bench (Table 5)")
     ax.legend(ncol=5, fontsize=8)
     _save(fig, out / "fig19_random.png")

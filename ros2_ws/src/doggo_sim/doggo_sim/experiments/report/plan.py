@@ -34,6 +34,7 @@ def plan(
     quick: bool,
     ref19_model: str | None = None,
     latency_steps: int = 0,
+    engine: str = "pybullet",
 ) -> dict[str, list[RunSpec]]:
     """Every run of the report, by experiment (every controller sees its observations
     ``latency_steps`` control periods late; LEVEL uses the gains tuned for that delay)."""
@@ -50,6 +51,7 @@ def plan(
             policy=policy if g == "EG" else None,
             ref19_model=ref19_model if g == "REF19" else None,
             latency_steps=latency_steps,
+            engine=engine,
             **kw,
         )
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ def clean(v: Any) -> Any:
     return v
 
 
-def mean_of(vals: list[float | None]) -> float | None:
+def mean_of(vals: Sequence[float | None]) -> float | None:
     """Mean of the finite values (None where there are none)."""
     v = [x for x in vals if x is not None and math.isfinite(x)]
     return sum(v) / len(v) if v else None

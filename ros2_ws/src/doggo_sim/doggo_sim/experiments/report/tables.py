@@ -19,7 +19,7 @@ from doggo_sim.experiments.paper_data import (
     PAPER_TABLE4_ETA,
     PAPER_TABLE5,
 )
-from doggo_sim.experiments.report.aggregate import SMALL_TILT_COLUMNS, Tab
+from doggo_sim.experiments.report.aggregate import SMALL_TILT_COLUMNS, Tab, logged
 from doggo_sim.experiments.report.plan import CONTROLLED, ROBUST_VARIANTS, TABLE4_GROUPS
 from doggo_sim.experiments.report.table_io import clean, fmt, md_header, write_table
 from doggo_sim.experiments.report.verdicts import (
@@ -37,7 +37,7 @@ def _with_best(md: list[str], best: str) -> str:
     return "\n".join([*md, "", best])
 
 
-def table1(out: Path, tab: Tab, conds: list) -> str:
+def table1(out: Path, tab: Tab, conds: list[tuple[float, float]]) -> str:
     """Table 1: mean theta_z of every group at every sine condition."""
     deltas = sorted({d for d, _ in conds})
     header = ["delta_deg_s"]
@@ -96,7 +96,7 @@ def table_eta(
     return text
 
 
-def eta_tables(out: Path, tab: Tab, conds: list) -> list[str]:
+def eta_tables(out: Path, tab: Tab, conds: list[tuple[float, float]]) -> list[str]:
     """Tables 2 (EG), 3 (REF19) and 2L (LEVEL); the last says which of the three is best."""
     parts = [
         table_eta(out, tab, conds, "EG", "table2_eta_EG", "Table 2."),
@@ -200,9 +200,17 @@ def table5(out: Path, runs: list[RunResult]) -> str:
     md = ["**Table 5.** Random Euler-angle bench: θz (°) and η (%), ours (paper, real robot).\n"]
     md += md_header(["group", "θz,min", "mean θz", "θz,max", "η_PF", "η_CG"])
     for r in runs:
-        y = np.asarray(r.series["bench" if r.group == "PF" else "robot"])
+        y = np.asarray(logged(r)["bench" if r.group == "PF" else "robot"])
         p = PAPER_TABLE5.get(r.group, (None, None, None, None))
-        row = [r.group, float(y.min()), r.mean_tilt_deg, float(y.max()), r.eta_pf, r.eta_cg, *p]
+        row: list[Any] = [
+            r.group,
+            float(y.min()),
+            r.mean_tilt_deg,
+            float(y.max()),
+            r.eta_pf,
+            r.eta_cg,
+            *p,
+        ]
         rows.append([clean(v) for v in row])
         md.append(
             f"| {r.group} | {fmt(row[1])} ({fmt(p[0])}) | {fmt(row[2])} ({fmt(p[1])}) | "
@@ -242,13 +250,14 @@ def _rig_cell(rig: list[dict[str, Any]] | None, cond: str, group: str) -> str:
 
 def _table4_row(r: RunResult, pf_mean: float | None) -> tuple[list[Any], str]:
     """One Table 4 row (values, markdown line) beside the paper's real robot."""
-    paper = PAPER_TABLE4[r.condition].get(r.group)
-    p_eta = PAPER_TABLE4_ETA[r.condition] if r.group == "EG" else (None, None)
-    p_pf = PAPER_TABLE4[r.condition]["PF"].mean_deg
+    # Table 4 runs all name their condition (RunResult.condition is None for the others).
+    paper = PAPER_TABLE4[r.condition].get(r.group)  # type: ignore[index]  # set: see above
+    p_eta = PAPER_TABLE4_ETA[r.condition] if r.group == "EG" else (None, None)  # type: ignore[index]  # set
+    p_pf = PAPER_TABLE4[r.condition]["PF"].mean_deg  # type: ignore[index]  # set
     ratio = r.mean_tilt_deg / pf_mean if pf_mean else None
     p = (paper.min_deg, paper.mean_deg, paper.max_deg) if paper else (None, None, None)
     p_ratio = paper.mean_deg / p_pf if paper else None
-    row = [r.condition, r.group, r.min_tilt_deg, r.mean_tilt_deg, r.max_tilt_deg]
+    row: list[Any] = [r.condition, r.group, r.min_tilt_deg, r.mean_tilt_deg, r.max_tilt_deg]
     row += [r.eta_pf, r.eta_cg, ratio, *p, *p_eta, p_ratio]
     line = (
         f"| {r.condition} | {r.group} | {fmt(row[2])} ({fmt(p[0])}) | {fmt(row[3])} ({fmt(p[1])})"
@@ -285,12 +294,12 @@ def table4(
     for r in runs:
         row, line = _table4_row(r, pf.get(r.condition))
         rows.append(row)
-        md.append(line + f"{_rig_cell(rig, r.condition, r.group)} |")
+        md.append(line + f"{_rig_cell(rig, r.condition, r.group)} |")  # type: ignore[arg-type]  # as above
     if rig:
         md.append(
             "\nEmulated rig: `rig_table4` (the hardware nodes on emulated devices, real time)."
         )
-    names = sorted({r.condition for r in runs})
+    names = sorted({r.condition for r in runs})  # type: ignore[type-var]  # Table 4 runs
     tilts = {(r.condition, r.group): r.mean_tilt_deg for r in runs}
     by_group = {g: [tilts.get((n, g)) for n in names] for g in TABLE4_GROUPS if g != "PF"}
     text = _with_best(md, best_line(by_group, "θz", False, "conditions", " in the sim"))

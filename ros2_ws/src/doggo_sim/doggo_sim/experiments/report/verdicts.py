@@ -4,6 +4,7 @@ REF19 beat EG (the ``Verdict`` of summary.md and report.json)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from doggo_sim.experiments.evaluate import GROUPS, RunResult
@@ -56,7 +57,7 @@ def ramp_best_line(boundary: list[dict[str, Any]]) -> str:
 
 
 def best_line(
-    by_group: dict[str, list[float | None]],
+    by_group: Mapping[str, Sequence[float | None]],
     quantity: str,
     higher_is_better: bool,
     items: str,
@@ -74,7 +75,7 @@ def best_line(
     ranked = [g for g, m in means.items() if m is not None]
     if not ranked:
         return f"best{where} ({scope}): - (no numbers)"
-    best = max(ranked, key=lambda g: sign * means[g])
+    best = max(ranked, key=lambda g: sign * means[g])  # type: ignore[operator]  # ranked: not None
     columns = [
         {g: v for g, v in zip(by_group, item, strict=True) if v is not None and math.isfinite(v)}
         for item in zip(*by_group.values(), strict=True)

@@ -1,7 +1,9 @@
-# Default SAC training config of the bundled policy (see docs/training.md and
-# docs/experiments.md). These values are also the defaults of
-# doggo_sim.learning.train_config.TrainConfig (a test keeps the two equal); every key at every
-# level is checked when a config is loaded: a misspelt one stops `train` with exit status 2.
+# The earlier route, not the bundled file's: LEVEL's transitions in the replay buffer and
+# behaviour cloning of the actor before SAC (the warm start), then SAC. The bundled file is SAC
+# from scratch (scratch_rig.yaml and its stages, then distill: docs/training.md). Every key is
+# written out: these values are also the defaults of doggo_sim.learning.train_config.TrainConfig,
+# except that a config without `demonstrations:` has none (a test keeps the two equal). Every
+# key at every level is checked when a config is loaded: a misspelt one stops `train` (exit 2).
 seed: 0
 total_steps: 45000
 env:

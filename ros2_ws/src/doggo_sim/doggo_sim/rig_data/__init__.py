@@ -1,0 +1,1 @@
+"""From the rig's recordings back to numbers and to the sim: read bags, analyze, replay, identify."""

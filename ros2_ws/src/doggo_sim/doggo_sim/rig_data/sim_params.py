@@ -1,0 +1,99 @@
+"""The sim's physical parameters a recording can identify, and their overlay file.
+
+``sim_params.yaml`` (written by ``identify``, read by ``replay --sim-params`` and ``evaluate
+--sim-params``) holds any of the fields of :class:`SimParams`, SI units::
+
+    trunk_mass_kg: 4.5
+    motor_strength: 0.9
+    latency_steps: 3
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from doggo_sim.learning.env_config import MAX_LATENCY_STEPS
+from doggo_sim.physics.robot_model import REAL_TRUNK_MASS_KG
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Physical parameters of one replay (defaults: the sim's own model)."""
+
+    trunk_mass_kg: float = REAL_TRUNK_MASS_KG
+    motor_strength: float = 1.0  #: real / configured torque constant
+    latency_steps: int = 0  #: observation delay [control periods]
+    foot_stiffness_scale: float = 1.0  #: factor on the feet's contact stiffness
+    imu_mount_roll_rad: float = 0.0  #: roll error of the IMU mount
+    imu_mount_pitch_rad: float = 0.0  #: pitch error of the IMU mount
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, int | float) and math.isfinite(v)):
+                raise ValueError(f"{f.name} must be a finite number, got {v!r}")
+        for name in ("trunk_mass_kg", "motor_strength", "foot_stiffness_scale"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if int(self.latency_steps) != self.latency_steps or not (
+            0 <= self.latency_steps <= MAX_LATENCY_STEPS
+        ):
+            raise ValueError(
+                f"latency_steps must be an integer in [0, {MAX_LATENCY_STEPS}], "
+                f"got {self.latency_steps}"
+            )
+
+    def with_values(self, **values: float) -> SimParams:
+        """A copy with some fields set (``latency_steps`` rounded to an integer)."""
+        if "latency_steps" in values:
+            values["latency_steps"] = int(round(values["latency_steps"]))
+        return replace(self, **values)  # type: ignore[arg-type]  # latency_steps: int above
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+FIELD_NAMES = tuple(f.name for f in fields(SimParams))
+
+
+def load_sim_params(path: Path | str) -> SimParams:
+    """The overlay file at ``path``; ValueError names an unknown key or a bad value."""
+    import yaml
+
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping of parameter: value")
+    unknown = sorted(set(data) - set(FIELD_NAMES))
+    if unknown:
+        raise ValueError(f"{path}: unknown parameters {unknown}; known: {list(FIELD_NAMES)}")
+    return SimParams().with_values(**data)
+
+
+def save_sim_params(params: SimParams, path: Path | str, comment: str = "") -> Path:
+    """Write ``params`` as an overlay file (every field)."""
+    import yaml
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    head = "".join(f"# {line}\n" for line in comment.splitlines())
+    path.write_text(head + yaml.safe_dump(params.as_dict(), sort_keys=False))
+    return path
+
+
+def apply_to_env(env: Any, params: SimParams) -> None:
+    """Put the physics of ``params`` into a ``DoggoBalanceEnv`` without randomisation.
+
+    Its world keeps the motor strength and foot stiffness over resets, and the env keeps its
+    IMU mount rotation where randomisation is off; the trunk mass and the delay go into the
+    env's configs instead (``EpisodeConfig.trunk_mass_kg``, ``NoiseConfig.latency_steps``).
+    """
+    from doggo_policy.orientation import from_rpy
+
+    if env.randomization.enabled:
+        raise ValueError("a sim_params overlay applies to an env without randomisation")
+    env.world.set_motor_strength(params.motor_strength)
+    env.world.set_foot_stiffness_scale(params.foot_stiffness_scale)
+    env._mount = from_rpy(params.imu_mount_roll_rad, params.imu_mount_pitch_rad, 0.0)
