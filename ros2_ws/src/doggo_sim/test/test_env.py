@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -465,3 +466,44 @@ def test_ramp_episodes_hold_at_a_drawn_limit():
         env.close()
     with pytest.raises(ValueError, match="ramp_episode_limit_deg"):
         DisturbanceConfig(ramp_episode_limit_deg=(40.0, 30.0))
+
+
+def test_reward_is_each_named_term_times_its_scale_summed_by_name():
+    """``_reward_<name>`` by name, scaled by the config's weight of that name; a zero scale
+    skips its term (the slip speed, whose weight is 0 here, is never read)."""
+    from doggo_sim.learning.rewards import REWARD_NAMES, RewardStep, RewardTerms
+
+    def no_slip_read() -> float:
+        raise AssertionError("the slip term was computed at weight 0")
+
+    weights = RewardConfig(k=0.5, tilt_weight=2.0, drift_weight=3.0, fall_penalty=7.0)
+    step = RewardStep(
+        action=np.full(contract.ACTION_SIZE, 0.5),
+        prev_action=np.zeros(contract.ACTION_SIZE),
+        positions=((0.0, 0.0, 0.3), (0.03, 0.04, 0.3)),
+        eulers=((0.0, 0.0, math.pi - 0.01), (0.0, 0.02, -math.pi + 0.01)),  # yaw wraps
+        tilt=0.1,
+        q=contract.nominal_array(),
+        ended=True,
+        foot_slip_speed=no_slip_read,
+    )
+    reward, terms = RewardTerms(weights).compute(step, ramp_episode=False)
+    assert tuple(terms) == REWARD_TERMS == tuple(f"reward_{n}" for n in REWARD_NAMES)
+    expected = {
+        "reward_survive": 1.0,
+        "reward_orientation": -math.hypot(0.02, 0.02),
+        "reward_position": -0.5 * 0.05,
+        "reward_tilt": -2.0 * 0.1,
+        "reward_action_rate": 0.0,  # weight 0
+        "reward_drift": -3.0 * 0.05,
+        "reward_slip": 0.0,
+        "reward_swing": 0.0,
+        "reward_fall": -7.0,
+    }
+    assert terms == pytest.approx(expected, abs=1e-12)
+    assert reward == pytest.approx(sum(expected.values()), abs=1e-12)
+    # On a ramp episode the slip's scale is ramp_slip_weight's (0 here: still not read).
+    assert RewardTerms(weights).compute(step, ramp_episode=True)[1] == terms
+    slipping = RewardTerms(RewardConfig(ramp_slip_weight=4.0))
+    ramp_terms = slipping.compute(replace(step, foot_slip_speed=lambda: 0.25), ramp_episode=True)[1]
+    assert ramp_terms["reward_slip"] == -1.0
