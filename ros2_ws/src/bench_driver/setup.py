@@ -1,5 +1,7 @@
 """ament_python package bench_driver."""
 
+from pathlib import Path
+
 from setuptools import find_packages, setup
 
 PACKAGE = "bench_driver"
@@ -17,7 +19,8 @@ setup(
         # Files only (a glob that also matches directories breaks setuptools).
         (
             "share/" + PACKAGE + "/firmware/bench_due",
-            [FIRMWARE + "/bench_due.ino", FIRMWARE + "/protocol_generated.h"],
+            # Every tab of the sketch (.ino, .h): one Arduino sketch folder.
+            sorted(str(p) for p in Path(FIRMWARE).glob("*") if p.suffix in (".ino", ".h")),
         ),
     ],
     install_requires=["setuptools", "pyserial"],

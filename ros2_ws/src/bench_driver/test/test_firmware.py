@@ -13,12 +13,27 @@ import pytest
 from bench_driver import gen_firmware_header as gen
 from bench_driver import protocol as proto
 
-INO = gen.HEADER_PATH.parent / "bench_due.ino"
+SKETCH = gen.HEADER_PATH.parent
+INO = SKETCH / "bench_due.ino"
+HARNESS = Path(__file__).parent / "firmware_host" / "harness.cpp"
+
+
+def sketch_files() -> list[Path]:
+    """The sketch's tabs: the main .ino first, then the others as the Arduino builder orders
+    them (alphabetically), then its own headers (not the generated one)."""
+    tabs = sorted(p for p in SKETCH.glob("*.ino") if p != INO)
+    headers = sorted(p for p in SKETCH.glob("*.h") if p != gen.HEADER_PATH)
+    return [INO, *tabs, *headers]
+
+
+def sketch_text() -> str:
+    """Every tab of the sketch, concatenated."""
+    return "\n".join(p.read_text(encoding="utf-8") for p in sketch_files())
 
 
 def ino_code() -> str:
     """The sketch without comments."""
-    text = INO.read_text(encoding="utf-8")
+    text = sketch_text()
     text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
     return re.sub(r"//[^\n]*", "", text)
 
@@ -83,7 +98,28 @@ def test_sketch_uses_generated_protocol() -> None:
     assert "1200" not in code
     for define in ("PIN_STEP_0", "PIN_DIR_0", "PIN_LIMIT_LOW_0", "PIN_ESTOP", "STEPS_PER_M",
                    "SCREW_LEAD_M", "HOME_OFFSET_M", "STEP_ISR_HZ"):  # fmt: skip
-        assert re.search(rf"#define\s+{define}\b", INO.read_text()), define
+        assert re.search(rf"#define\s+{define}\b", sketch_text()), define
+
+
+def test_sketch_is_split_into_tabs_the_harness_builds() -> None:
+    """Issue 32 item 3: the sketch's seams are tabs (state machine, motion, USB/protocol, IMU),
+    each under 300 lines, every function under 60; the host harness includes every tab."""
+    names = [p.name for p in sketch_files()]
+    for tab in ("state_machine.ino", "motion.ino", "usb_protocol.ino", "imu.ino"):
+        assert tab in names
+    harness = HARNESS.read_text(encoding="utf-8")
+    includes = re.findall(r'#include "(\w+\.ino)"', harness)
+    assert includes == [p.name for p in sketch_files() if p.suffix == ".ino"]
+    for path in sketch_files():
+        lines = path.read_text(encoding="utf-8").splitlines()
+        assert len(lines) < 300, path.name
+        start = None
+        for i, line in enumerate(lines):
+            if re.match(r"^(static |void |bool |int |uint)\S.*\)\s*\{\s*$", line):
+                start = i
+            elif line == "}" and start is not None:
+                assert i - start + 1 <= 60, (path.name, lines[start])
+                start = None
 
 
 def test_sketch_on_host_homes_follows_and_times_out(run_firmware: Callable[..., Any]) -> None:

@@ -14,7 +14,7 @@ import pytest
 from bench_driver import gen_firmware_header as gen
 from bench_driver import protocol as proto
 
-INO = gen.HEADER_PATH.parent / "bench_due.ino"
+CONFIG = gen.HEADER_PATH.parent / "bench_config.h"
 START_STEPS = 2000  #: harness: each motor starts this many steps above its lower switch
 DIR_SETUP_US = 5  #: TB6600 / DM542 datasheets: DIR >= 5 us ahead of the PUL edge
 S, F, ST, T = proto.STATUS, proto.FAULT, proto.STATE, proto.TIMING
@@ -116,5 +116,5 @@ def test_dir_is_set_up_before_every_step(run_firmware: Run) -> None:
     gaps = [t - dirs[i - 1] for t in steps if (i := bisect.bisect_right(dirs, t)) > 0]
     assert min(gaps) >= DIR_SETUP_US
     assert run.summary["count 0"] == run.summary["pos 0"] - START_STEPS  # no +-1 step errors
-    m = re.search(r"#define DIR_SETUP_US (\d+)u", INO.read_text())
+    m = re.search(r"#define DIR_SETUP_US (\d+)u", CONFIG.read_text())
     assert m and int(m.group(1)) >= DIR_SETUP_US

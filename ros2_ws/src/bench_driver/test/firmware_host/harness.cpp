@@ -242,7 +242,21 @@ int HostWire::read(void) {
 }
 HostWire Wire;
 
+/* The sketch: its main tab, then the other tabs in the Arduino builder's order (alphabetical);
+ * a sketch folder without them (an older single-file sketch) builds too. */
 #include "bench_due.ino"
+#if __has_include("imu.ino")
+#include "imu.ino"
+#endif
+#if __has_include("motion.ino")
+#include "motion.ino"
+#endif
+#if __has_include("state_machine.ino")
+#include "state_machine.ino"
+#endif
+#if __has_include("usb_protocol.ino")
+#include "usb_protocol.ino"
+#endif
 
 /* ---- pins (after the sketch: its pin numbers and STEPS_PER_M) ---- */
 static const int32_t kStartSteps = 2000;                            /* above the lower switch */
