@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 from doggo_sim.experiments.conditions import NAMED_CONDITIONS, PAPER_CONDITIONS, PAPER_EPSILONS
 from doggo_sim.experiments.evaluate import GROUPS, RunSpec
@@ -27,6 +29,40 @@ RAMP_LIMIT_DEG = 45.0
 SMALL_TILT_EDGES = (0.0, 0.5, 1.0, 1.5, 3.0, 6.0, math.inf)
 
 
+#: Builds one run at a condition: ``spec(delta_deg_s, epsilon_deg, group, seconds, **RunSpec)``.
+_Spec = Callable[..., RunSpec]
+
+
+def _ramp_runs(spec: _Spec, seconds: float, quick: bool) -> list[RunSpec]:
+    """The ramp experiment: each rate up to the limit and 10 s on (``--quick``: at most
+    ``seconds``), for CG and the controlled groups."""
+    runs = []
+    for rate in RAMP_RATES:
+        secs = RAMP_LIMIT_DEG / rate + 10.0
+        secs = min(secs, seconds) if quick else secs
+        runs += [
+            spec(100.0, 90.0, g, secs, disturbance="ramp", ramp_rate_deg_s=rate, record_series=True)
+            for g in ("CG", *CONTROLLED)
+        ]
+    return runs
+
+
+def _real_runs(spec: _Spec, seconds: float, quick: bool) -> list[RunSpec]:
+    """Table 4's named real-robot conditions, two bench periods each (``--quick``: 5 s)."""
+    return [
+        spec(
+            c.delta_deg_s,
+            c.epsilon_deg,
+            g,
+            min(seconds, 5.0) if quick else 2 * 360.0 / c.delta_deg_s,
+            amplitude_m=c.amplitude_m,
+            condition=c.name,
+        )
+        for c in NAMED_CONDITIONS.values()
+        for g in TABLE4_GROUPS
+    ]
+
+
 def plan(
     seconds: float,
     seed: int,
@@ -41,7 +77,7 @@ def plan(
     conds = list(QUICK_CONDITIONS) if quick else list(PAPER_CONDITIONS)
     robust_conds = QUICK_ROBUST_CONDITIONS if quick else [(100.0, e) for e in PAPER_EPSILONS]
 
-    def spec(d: float, e: float, g: str, secs: float, **kw) -> RunSpec:
+    def spec(d: float, e: float, g: str, secs: float, **kw: Any) -> RunSpec:
         return RunSpec(
             d,
             e,
@@ -55,26 +91,6 @@ def plan(
             **kw,
         )
 
-    ramp = []
-    for rate in RAMP_RATES:
-        secs = RAMP_LIMIT_DEG / rate + 10.0
-        secs = min(secs, seconds) if quick else secs
-        ramp += [
-            spec(100.0, 90.0, g, secs, disturbance="ramp", ramp_rate_deg_s=rate, record_series=True)
-            for g in ("CG", *CONTROLLED)
-        ]
-    real = [
-        spec(
-            c.delta_deg_s,
-            c.epsilon_deg,
-            g,
-            min(seconds, 5.0) if quick else 2 * 360.0 / c.delta_deg_s,
-            amplitude_m=c.amplitude_m,
-            condition=c.name,
-        )
-        for c in NAMED_CONDITIONS.values()
-        for g in TABLE4_GROUPS
-    ]
     return {
         "table": [spec(d, e, g, seconds, record_series=True) for d, e in conds for g in GROUPS],
         "robust": [
@@ -84,11 +100,11 @@ def plan(
             for d, e in robust_conds
             for g in CONTROLLED
         ],
-        "ramp": ramp,
+        "ramp": _ramp_runs(spec, seconds, quick),
         "random": [
             spec(100.0, 90.0, g, seconds, disturbance="random", record_series=True) for g in GROUPS
         ],
-        "real": real,
+        "real": _real_runs(spec, seconds, quick),
     }
 
 
