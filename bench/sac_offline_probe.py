@@ -5,8 +5,9 @@ buffer, behaviour cloning of the actor, critic-only updates), then runs plain SA
 on that buffer alone (no new environment data) and prints, every ``--every`` updates, the
 deterministic eta_PF at the training condition and how saturated the actor's mean action is
 (share of components with |a| > 0.95, and the mean action's spread over the buffer's states).
-About 3-5 minutes on one core: a quick look at the failure mode of issue 4 (docs/experiments.md).  Offline
-results do not predict online ones: with gamma 0.8 this probe still degrades, online SAC improves.
+About 3-5 minutes on one core: a quick look at the failure mode of issue 4
+(docs/experiments/discount-and-collapse.md).  Offline results do not predict online ones: with
+gamma 0.8 this probe still degrades, online SAC improves.
 
 Defaults: curriculum and domain randomisation off.  ``--cql-weight`` adds a CQL(H) penalty
 (Kumar et al., 2020) to every critic step: ``w * (logsumexp_a Q(s, a) - Q(s, a_data))`` over
