@@ -28,8 +28,10 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 
 import rclpy
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
@@ -50,6 +52,7 @@ INTERLOCKS: dict[str, list[str] | None] = {
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
+    """The device process's command line (without ``--ros-args``)."""
     ap = argparse.ArgumentParser(prog="emulated_rig_device")
     ap.add_argument("device", choices=DEVICES)
     ap.add_argument("--shm", required=True, help="SharedRigState segment name")
@@ -66,56 +69,78 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
-def _make_node(args: argparse.Namespace, shared: SharedRigState, context):
+#: A device's node and the ``status()`` callable that updates its shared flags.
+_NodeAndStatus = tuple[Node, Callable[[], None]]
+
+
+def _make_node(
+    args: argparse.Namespace, shared: SharedRigState, context: rclpy.Context
+) -> _NodeAndStatus:
     """The device's node and a ``status()`` callable that updates the shared flags."""
-    if args.device == "imu":
-        from doggo_hw.imu_node import ImuNode
-        from doggo_hw.mpu9250_emulator import Mpu9250Emulator, SensorErrors
+    makers = {"imu": _imu_node, "odrive": _odrive_node, "bench": _bench_node}
+    return makers[args.device](args, shared, context)
 
-        chip = Mpu9250Emulator(
-            shared.imu_motion,
-            clock=time.monotonic,
-            errors=SensorErrors(**IMU_ERRORS),  # type: ignore[arg-type]  # IMU_ERRORS: SensorErrors fields
-            seed=args.seed,
-        )
-        imu = ImuNode(  # the bias estimate starts once the boards hold the robot
-            bus_factory=lambda _cfg: chip,
-            context=context,
-            parameter_overrides=[Parameter("bias_after", value=contract.ODRIVE_READY_TOPIC)],
-        )
 
-        def status() -> None:
-            shared.set_flag("imu_running", float(imu.state == "running"))
+def _imu_node(
+    args: argparse.Namespace, shared: SharedRigState, context: rclpy.Context
+) -> _NodeAndStatus:
+    """``imu_node`` on an MPU9250 emulator whose motion is the shared trunk state."""
+    from doggo_hw.imu_node import ImuNode
+    from doggo_hw.mpu9250_emulator import Mpu9250Emulator, SensorErrors
 
-        return imu, status
-    if args.device == "odrive":
-        from doggo_hw.odrive_bridge import BoardState
-        from doggo_hw.odrive_config import load_config
-        from doggo_hw.odrive_node import GIL_SWITCH_INTERVAL_S, create_node
-        from doggo_sim.emulation.sim_devices import odrive_rig
+    chip = Mpu9250Emulator(
+        shared.imu_motion,
+        clock=time.monotonic,
+        errors=SensorErrors(**IMU_ERRORS),  # type: ignore[arg-type]  # IMU_ERRORS: SensorErrors fields
+        seed=args.seed,
+    )
+    imu = ImuNode(  # the bias estimate starts once the boards hold the robot
+        bus_factory=lambda _cfg: chip,
+        context=context,
+        parameter_overrides=[Parameter("bias_after", value=contract.ODRIVE_READY_TOPIC)],
+    )
 
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)  # as odrive_node's own main does
-        # The bench run follows the stand check (docs/rig.md, step 6), so the
-        # encoders were offset-calibrated earlier in this power cycle: a calibration here
-        # would turn the legs under the robot standing on the platform, during imu_node's
-        # gyro-bias estimate (which refuses a moving robot).
-        config = load_config(args.config)
-        boards = odrive_rig(shared, config, encoder_ready=True)  # type: ignore[arg-type]  # SharedRigState stands in for a SimRig
-        odrive = create_node(
-            boards.finder,
-            context=context,
-            parameter_overrides=[Parameter("config", value=args.config)],
-        )
-        healthy = (BoardState.ACTIVE, BoardState.HOLD, BoardState.IDLE)
+    def status() -> None:
+        shared.set_flag("imu_running", float(imu.state == "running"))
 
-        def odrive_status() -> None:
-            st = odrive.bridge.status()
-            shared.set_flag(
-                "odrive_ready", float(all(s.connected and s.state in healthy for s in st))
-            )
-            shared.set_flag("odrive_fault", float(any(s.state == BoardState.FAULT for s in st)))
+    return imu, status
 
-        return odrive, odrive_status
+
+def _odrive_node(
+    args: argparse.Namespace, shared: SharedRigState, context: rclpy.Context
+) -> _NodeAndStatus:
+    """``odrive_node`` on four emulated boards whose axis plants run on the shared state."""
+    from doggo_hw.odrive_bridge import BoardState
+    from doggo_hw.odrive_config import load_config
+    from doggo_hw.odrive_node import GIL_SWITCH_INTERVAL_S, create_node
+    from doggo_sim.emulation.sim_devices import odrive_rig
+
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)  # as odrive_node's own main does
+    # The bench run follows the stand check (docs/rig.md, step 6), so the
+    # encoders were offset-calibrated earlier in this power cycle: a calibration here
+    # would turn the legs under the robot standing on the platform, during imu_node's
+    # gyro-bias estimate (which refuses a moving robot).
+    config = load_config(args.config)
+    boards = odrive_rig(shared, config, encoder_ready=True)  # type: ignore[arg-type]  # SharedRigState stands in for a SimRig
+    odrive = create_node(
+        boards.finder,
+        context=context,
+        parameter_overrides=[Parameter("config", value=args.config)],
+    )
+    healthy = (BoardState.ACTIVE, BoardState.HOLD, BoardState.IDLE)
+
+    def odrive_status() -> None:
+        st = odrive.bridge.status()
+        shared.set_flag("odrive_ready", float(all(s.connected and s.state in healthy for s in st)))
+        shared.set_flag("odrive_fault", float(any(s.state == BoardState.FAULT for s in st)))
+
+    return odrive, odrive_status
+
+
+def _bench_node(
+    args: argparse.Namespace, shared: SharedRigState, context: rclpy.Context
+) -> _NodeAndStatus:
+    """``bench_node`` on the Due emulator's port, started when ``bench_start`` is raised."""
     from bench_driver.bench_node import BenchNode
 
     overrides = [
