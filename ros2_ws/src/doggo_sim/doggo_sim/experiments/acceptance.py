@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 
 from doggo_sim import cli
 from doggo_sim.experiments.conditions import PAPER_CONDITIONS
-from doggo_sim.experiments.evaluate import RunResult, RunSpec, run_specs
 from doggo_sim.experiments.report.plan import RAMP_RATES, plan, robust_name
 from doggo_sim.experiments.report.verdicts import bench_tilt_when_robot_exceeds
+from doggo_sim.experiments.runner import RunResult, RunSpec, run_specs
 
 #: Evaluation seeds reserved for acceptance: never used by a screen, a selection or tuning.
 HELD_OUT_SEEDS = (7001, 7002, 7003, 7004, 7005)

@@ -1,7 +1,7 @@
 """The one episode loop: a controller on a :class:`DoggoBalanceEnv`, and what the episode gave.
 
 Used by the trainer's periodic evaluation (:func:`doggo_sim.learning.selection.evaluate_eta`),
-``evaluate`` (:func:`doggo_sim.experiments.evaluate.run_one`), the bundled policy's tests and
+``evaluate`` (:func:`doggo_sim.experiments.runner.run_one`), the bundled policy's tests and
 ``bench/policy_returns.py``.  A controller maps an observation (contract units) to absolute
 joint targets [rad]; the loop turns them into the env's actions with
 ``contract.targets_to_actions``.  ``None`` holds the stand pose (zero action).

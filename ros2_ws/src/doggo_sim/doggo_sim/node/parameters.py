@@ -16,7 +16,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.parameter import Parameter
 
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M, ProfileConfig, validate
-from doggo_sim.experiments.evaluate import RunSpec
+from doggo_sim.experiments.runner import RunSpec
 
 #: The ``evaluate`` run the node reproduces; its settings are the node's defaults.
 EVALUATE_DEFAULTS = RunSpec(100.0, 90.0, "EG", 0, 30.0)

@@ -1,7 +1,7 @@
 """Node ``sim_node``: the PyBullet Doggo-on-bench simulation as a ROS 2 node.
 
 The node wraps one :class:`doggo_sim.learning.env.DoggoBalanceEnv`, built and seeded exactly as
-:func:`doggo_sim.experiments.evaluate.run_one` builds it, so a closed loop over DDS with the ``balance``
+:func:`doggo_sim.experiments.runner.run_one` builds it, so a closed loop over DDS with the ``balance``
 node reproduces ``evaluate --groups EG`` for the same policy and seed: the policy sees the
 env's own (noisy) observations and the env adds its own action noise.
 

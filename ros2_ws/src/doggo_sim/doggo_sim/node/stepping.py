@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 from rclpy.impl.rcutils_logger import RcutilsLogger
 
-from doggo_sim.experiments.evaluate import spec_env
+from doggo_sim.experiments.runner import spec_env
 from doggo_sim.learning.env import DoggoBalanceEnv
 from doggo_sim.node.parameters import EVALUATE_DEFAULTS, SimNodeConfig
 from doggo_sim.node.summary import RunCounters
@@ -23,7 +23,7 @@ NO_TRUNCATION_S = 1e7
 
 
 def build_env(cfg: SimNodeConfig) -> DoggoBalanceEnv:
-    """The env exactly as ``evaluate.run_one`` builds it for the EG group."""
+    """The env exactly as ``runner.run_one`` builds it for the EG group."""
     seconds = cfg.episode_seconds if cfg.episode_seconds > 0 else NO_TRUNCATION_S
     spec = replace(
         EVALUATE_DEFAULTS,

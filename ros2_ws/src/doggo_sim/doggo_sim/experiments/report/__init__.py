@@ -5,7 +5,7 @@
         [--ray-address ADDR] [--no-progress] [--ref19-model PATH] [--rig-table4 FILE]
 
 (``scripts/ros2run doggo_sim report`` without a ROS install.)  One batch of evaluation runs
-(:func:`doggo_sim.experiments.evaluate.run_specs`: every local core by default, or Ray), then:
+(:func:`doggo_sim.experiments.runner.run_specs`: every local core by default, or Ray), then:
 
 * Tables 1-3 (``table1_mean_tilts``, ``table2_eta_EG``, ``table3_eta_REF19`` and the same for
   LEVEL, ``table2L_eta_LEVEL``): 18 conditions (delta x epsilon), sine bench, ``--duration-s``

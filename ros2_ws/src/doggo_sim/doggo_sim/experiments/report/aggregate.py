@@ -10,7 +10,6 @@ from typing import Any, cast
 import numpy as np
 
 from doggo_policy.metrics import eta_percent
-from doggo_sim.experiments.evaluate import GROUPS, RunResult, RunSpec
 from doggo_sim.experiments.report.plan import (
     CONTROLLED,
     ROBUST_VARIANTS,
@@ -18,6 +17,7 @@ from doggo_sim.experiments.report.plan import (
     robust_name,
 )
 from doggo_sim.experiments.report.table_io import clean, mean_of
+from doggo_sim.experiments.runner import GROUPS, RunResult, RunSpec
 
 #: The Table 1 runs by (delta, epsilon, group).
 Tab = dict[tuple[float, float, str], RunResult]

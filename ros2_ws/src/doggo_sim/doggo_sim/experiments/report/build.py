@@ -12,14 +12,6 @@ from pathlib import Path
 from typing import Any
 
 from doggo_sim import cli
-from doggo_sim.experiments.evaluate import (
-    RunResult,
-    RunSpec,
-    add_eta_cg,
-    results_json,
-    run_specs,
-    sim_description,
-)
 from doggo_sim.experiments.report import figures
 from doggo_sim.experiments.report.aggregate import (
     by_condition,
@@ -42,6 +34,8 @@ from doggo_sim.experiments.report.tables import (
     table5,
 )
 from doggo_sim.experiments.report.verdicts import verdicts
+from doggo_sim.experiments.results_io import results_json, sim_description
+from doggo_sim.experiments.runner import RunResult, RunSpec, add_eta_cg, run_specs
 
 #: The tables (each as .csv, .json, .md) and figures a report folder holds.
 TABLE_FILES = (

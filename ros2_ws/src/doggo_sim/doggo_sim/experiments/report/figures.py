@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from doggo_sim.experiments.evaluate import GROUPS, RunResult, RunSpec
 from doggo_sim.experiments.report.aggregate import Tab, logged, sample_eta
 from doggo_sim.experiments.report.plan import CONTROLLED, RAMP_RATES, ROBUST_VARIANTS
+from doggo_sim.experiments.runner import GROUPS, RunResult, RunSpec
 
 COLORS = {
     "PF": "k",

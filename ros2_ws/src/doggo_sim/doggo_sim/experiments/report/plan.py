@@ -7,7 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from doggo_sim.experiments.conditions import NAMED_CONDITIONS, PAPER_CONDITIONS, PAPER_EPSILONS
-from doggo_sim.experiments.evaluate import GROUPS, RunSpec
+from doggo_sim.experiments.runner import GROUPS, RunSpec
 
 TABLE4_GROUPS = ("PF", "CG", "EG", "LEVEL")
 CONTROLLED = ("EG", "REF19", "LEVEL")

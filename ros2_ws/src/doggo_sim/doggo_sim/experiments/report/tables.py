@@ -10,7 +10,6 @@ from typing import Any
 import numpy as np
 
 from doggo_sim.experiments.conditions import PAPER_EPSILONS
-from doggo_sim.experiments.evaluate import GROUPS, RunResult, RunSpec
 from doggo_sim.experiments.paper_data import (
     PAPER_ETA,
     PAPER_FALL_TILT,
@@ -28,6 +27,7 @@ from doggo_sim.experiments.report.verdicts import (
     best_line,
     ramp_best_line,
 )
+from doggo_sim.experiments.runner import GROUPS, RunResult, RunSpec
 from doggo_sim.physics.world import SimConfig
 
 TILT_RIVALS = ("CG", *CONTROLLED)  #: the robots compared by tilt (PF is the bench itself)

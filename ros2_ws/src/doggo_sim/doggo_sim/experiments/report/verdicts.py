@@ -7,11 +7,11 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from doggo_sim.experiments.evaluate import GROUPS, RunResult
 from doggo_sim.experiments.paper_data import PAPER_FALL_TILT
 from doggo_sim.experiments.report.aggregate import Tab
 from doggo_sim.experiments.report.plan import RAMP_RATES
 from doggo_sim.experiments.report.table_io import fmt, mean_of
+from doggo_sim.experiments.runner import GROUPS, RunResult
 
 RIVALS = ("LEVEL", "REF19")  #: the controllers each verdict sets against EG
 #: Robot tilt [deg] that counts as "no longer level" on the ramps.
