@@ -28,7 +28,13 @@ from doggo_hw.odrive_config import (
     joint_to_motor_turns,
     parse_config,
 )
-from doggo_hw.odrive_emulator import EmulatedBoard, EmulatedRig, ObjectLostError, PDMotorPlant
+from doggo_hw.odrive_emulator import (
+    HARDWARE_CPR,
+    EmulatedBoard,
+    EmulatedRig,
+    MotorPlant,
+    ObjectLostError,
+)
 from doggo_policy import contract
 from doggo_policy.actuator import ODRIVE
 
@@ -126,7 +132,7 @@ def test_startup_reaches_closed_loop_with_watchdog_and_no_jump() -> None:
     start_pos = 0.05  # motor turns at power-on: the bridge must hold it, not jump to 0
     r = Rig(
         make_config(input_mode=3, current_limit_a=35.0),
-        plant_factory=lambda s, a: PDMotorPlant(pos=start_pos),
+        plant_factory=lambda s, a: MotorPlant(pos=start_pos),
     )
     r.bridge.start()
     try:
@@ -348,7 +354,7 @@ def test_commands_clamped_and_nan_rejected(rig: Rig) -> None:
 def test_sign_offset_and_effort_through_the_bridge() -> None:
     load = 0.05  # N·m motor side: Iq = 0.05 / (8.27/340) = 2.0556 A; link side 3 x 0.05
     cfg = make_config(joints={"front_left_beta": {"direction": -1, "zero_offset_turns": 0.25}})
-    r = Rig(cfg, plant_factory=lambda s, a: PDMotorPlant(load_torque_nm=load, pos=0.25 * a))
+    r = Rig(cfg, plant_factory=lambda s, a: MotorPlant(load_torque_nm=load, pos=0.25 * a))
     r.bridge.start()
     try:
         wait_until(lambda: all(s == BoardState.HOLD for s in states(r.bridge)), 3.0, "armed")
@@ -357,7 +363,11 @@ def test_sign_offset_and_effort_through_the_bridge() -> None:
         assert snap["input_pos"] == pytest.approx(0.2 * 3 / (2 * math.pi) + 0.25)  # -(-0.2)
         assert snap["iq"] == pytest.approx(2.0556, abs=1e-3)
         pos, _, eff = r.bridge.feedback()
-        assert pos[1] == pytest.approx(-0.2, abs=0.01)
+        # the firmware's cascade has no integrator (vel_integrator_gain 0): the load bends it
+        # by load / (vel_gain · pos_gain) motor turns, against the joint's direction
+        droop = load / (ODRIVE.vel_gain * ODRIVE.pos_gain) * 2 * math.pi / contract.GEAR_RATIO
+        assert pos[0] == pytest.approx(TARGET[0] - droop, abs=2e-3)
+        assert pos[1] == pytest.approx(-0.2 + droop, abs=2e-3)
         assert eff[0] == pytest.approx(0.15, abs=1e-3)
         assert eff[1] == pytest.approx(-0.15, abs=1e-3)
     finally:
@@ -397,18 +407,17 @@ class FakeClock:
 
 
 @dataclass
-class RecordingPlant(PDMotorPlant):
-    """PDMotorPlant that remembers how far the rotor went from where it started."""
+class RecordingPlant(MotorPlant):
+    """MotorPlant that remembers how far the rotor went from where it started."""
 
     start: float | None = None
     excursion: list[float] = field(default_factory=lambda: [0.0, 0.0])
 
-    def advance(self, now, armed, input_pos_turns, current_lim_a):
-        out = super().advance(now, armed, input_pos_turns, current_lim_a)
+    def step(self, dt, torque_nm, loaded):
         self.start = self.pos if self.start is None else self.start
+        super().step(dt, torque_nm, loaded)
         d = self.pos - self.start
         self.excursion = [min(self.excursion[0], d), max(self.excursion[1], d)]
-        return out
 
 
 def test_emulated_offset_calibration_follows_firmware() -> None:
@@ -418,7 +427,7 @@ def test_emulated_offset_calibration_follows_firmware() -> None:
     direction (run_offset_calibration); Iq follows it (motor.cpp); the save reboots."""
     clock = FakeClock()
     load = 0.05
-    plants = (PDMotorPlant(load_torque_nm=load), PDMotorPlant(load_torque_nm=load))
+    plants = (MotorPlant(load_torque_nm=load), MotorPlant(load_torque_nm=load))
     board = EmulatedBoard("1", clock=clock, wiring=(1, -1), plants=plants)
     h = board.handle()
     ax0, ax1 = h.axis0, h.axis1
@@ -529,7 +538,9 @@ def test_emulated_use_index_adds_index_search_and_fails_offset_calibration() -> 
     clock.t += 1.0
     assert h.axis0.current_state == IDLE
     assert h.axis0.encoder.error == enums.ENCODER_ERROR_INDEX_NOT_FOUND_YET
-    assert h.axis0.encoder.pos_estimate == pytest.approx(100 / 11, rel=0.02)  # it spun
+    # it spun 100/11 turns; the firmware default cpr (8192) scales the 2000-count encoder
+    spun = 100 / 11 * HARDWARE_CPR / 8192
+    assert h.axis0.encoder.pos_estimate == pytest.approx(spun, rel=0.02)
     assert enums.AXIS_STATE_ENCODER_OFFSET_CALIBRATION in board.snapshot(0)["state_log"]
 
 
@@ -622,7 +633,7 @@ def test_effort_follows_encoder_direction() -> None:
     load = 0.05  # N·m motor side in the encoder's frame: link side 3 x 0.05
     cfg = make_config()
     wiring = {cfg.axes[0].serial: (-1, 1)}
-    r = Rig(cfg, wiring=wiring, plant_factory=lambda s, a: PDMotorPlant(load_torque_nm=load))
+    r = Rig(cfg, wiring=wiring, plant_factory=lambda s, a: MotorPlant(load_torque_nm=load))
     r.bridge.start()
     try:
         wait_until(lambda: all(s == BoardState.HOLD for s in states(r.bridge)), 3.0, "armed")
@@ -731,7 +742,7 @@ def test_clear_after_a_fault_at_connect_runs_the_skipped_start_up() -> None:
     load = 0.05  # N·m motor side, encoder frame: the published effort is 3 x 0.05 N·m
     cfg = make_config(watchdog_timeout_s=CALIBRATION_WATCHDOG_S)
     wiring = {cfg.axes[0].serial: (-1, -1)}
-    plant = lambda s, a: PDMotorPlant(load_torque_nm=load)  # noqa: E731
+    plant = lambda s, a: MotorPlant(load_torque_nm=load)  # noqa: E731
     r = Rig(cfg, wiring=wiring, plant_factory=plant)
     r.board(1).axes[0].is_ready = False  # board 1 was just powered up
     for k in (0, 1):
