@@ -85,6 +85,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -104,7 +105,7 @@ from doggo_sim.node.parameters import (
     descriptor,
     parse_change,
 )
-from doggo_sim.node.scheduling import SimLoop
+from doggo_sim.node.scheduling import SimLoop, peers_ready
 from doggo_sim.node.stepping import EpisodeStepper, build_env
 from doggo_sim.node.summary import RunCounters, run_summary
 
@@ -152,7 +153,7 @@ class SimNode(Node):
             ros_util.declare_executor_parameter(self), self.context
         )
         self._executor.add_node(self)
-        self.loop = SimLoop(self)
+        self.loop = SimLoop(self, self.stepper, self.inbox, self.counters, self.diagnostics)
         self.stepper.reset(seed=self.cfg.seed, reason="start")
         self._log_start()
 
@@ -279,6 +280,18 @@ class SimNode(Node):
         self.diagnostics.log_timeouts(
             now, self.counters.lockstep_timeouts, self.cfg.lockstep_timeout_s
         )
+
+    def peers_ready(self) -> tuple[bool, str]:
+        """Whether the controller and every known subscriber are matched; else what is missing."""
+        return peers_ready(self, self.cmd_sub, self.publishers_all, self.cfg.wait_for_nodes)
+
+    def flush(self, timeout_s: float) -> None:
+        """Wait (at most ``timeout_s`` a publisher) for reliable data to be acknowledged."""
+        for pub in self.publishers_all:
+            try:
+                pub.wait_for_all_acked(Duration(seconds=timeout_s))
+            except Exception:  # publisher without matched readers or a backend quirk
+                pass
 
     def spin_once(self, timeout_s: float) -> None:
         """Run the node's ready callbacks, waiting at most ``timeout_s``."""
