@@ -21,29 +21,13 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 from doggo_sim import cli
+from doggo_sim.learning.sweep_stats import SweepRun, write_report
 from doggo_sim.learning.train_config import CONFIG_DIR
 
 LOG_TAIL = 1500  #: characters of a dead run's log in the report
-
-
-@dataclass(frozen=True)
-class SweepRun:
-    """One training of a sweep and how it ended."""
-
-    config: str
-    seed: int
-    run_dir: str
-    returncode: int | None = None
-    wall_s: float | None = None
-    log_tail: str = ""
-
-    @property
-    def died(self) -> bool:
-        return self.returncode != 0
 
 
 def train_command(config: Path, seed: int, run_dir: Path, total_steps: int | None) -> list[str]:
@@ -148,8 +132,6 @@ def main(argv: list[str] | None = None) -> int:
     if taken:  # a second sweep into the same runs would mix their eval.csv rows
         ap.error(f"{taken[0]} exists already: give the sweep a new --out-dir")
     runs = run_sweep(configs, seeds, args.out_dir, args.total_steps, args.ray_address, args.workers)
-    from doggo_sim.learning.sweep_stats import write_report
-
     write_report(runs, args.out_dir, args.bar_eta_pf)
     print(f"sweep: report in {args.out_dir / 'sweep.md'}")
     return 1 if any(r.died for r in runs) else 0

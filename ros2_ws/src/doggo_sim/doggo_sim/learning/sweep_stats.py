@@ -1,6 +1,7 @@
-"""A sweep's figures: per run from its ``eval.csv``, per config over seeds (rliable's
-interquartile mean with a 95 % stratified-bootstrap confidence interval, the median and the
-worst seed), written as ``sweep.json``, ``sweep.md`` and ``curves.png``."""
+"""A sweep's runs (:class:`SweepRun`, what ``sweep`` returns) and their figures: per run from
+its ``eval.csv``, per config over seeds (rliable's interquartile mean with a 95 %
+stratified-bootstrap confidence interval, the median and the worst seed), written as
+``sweep.json``, ``sweep.md`` and ``curves.png``."""
 
 from __future__ import annotations
 
@@ -8,15 +9,30 @@ import csv
 import json
 import math
 import statistics
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from doggo_sim.learning.sweep import SweepRun
-
 BOOTSTRAP_REPS = 2000  #: rliable's bootstrap resamples (its default 50,000 is for many tasks)
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """One training of a sweep and how it ended."""
+
+    config: str
+    seed: int
+    run_dir: str
+    returncode: int | None = None
+    wall_s: float | None = None
+    log_tail: str = ""
+
+    @property
+    def died(self) -> bool:
+        """The training did not exit 0 (or never ran)."""
+        return self.returncode != 0
 
 
 def read_curve(run_dir: Path) -> list[dict[str, float]]:

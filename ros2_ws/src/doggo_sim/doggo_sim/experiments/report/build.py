@@ -167,11 +167,17 @@ def build(
     return doc
 
 
+#: ``report --help``'s description (the package docstring of :mod:`doggo_sim.experiments.report`
+#: lists every table and figure).
+DESCRIPTION = (
+    "The paper's simulation experiments, reproduced for PF, CG, EG, REF19 and LEVEL, in one "
+    "folder: Tables 1-5, Figures 6-12 and summary.md."
+)
+
+
 def parser() -> argparse.ArgumentParser:
     """The ``report`` command's flags (:mod:`doggo_sim.cli`'s convention)."""
-    from doggo_sim.experiments import report
-
-    ap = argparse.ArgumentParser(prog="report", description=report.__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="report", description=DESCRIPTION)
     cli.add_output_dir(ap, "--out-dir", Path("reports/latest"), "the report folder")
     cli.add_duration(ap, None, "seconds of simulated time per run (default 30, --quick 5)")
     cli.add_policy(ap)
