@@ -51,31 +51,8 @@ def test_hardware_packages_never_import_pybullet():
             assert not re.search(r"^\s*(import|from)\s+(pybullet|mujoco)\b", text, re.M), path
 
 
-def _imports(path: Path) -> set[str]:
-    """Every module a file imports (at any depth of its code, lazy imports included)."""
-    import ast
-
-    names: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            names |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            names.add(node.module)
-    return names
-
-
-@pytest.mark.parametrize(
-    ("layer", "below"),
-    [("learning", "experiments"), ("control", "learning"), ("control", "experiments")],
-)
-def test_doggo_sim_layers_import_one_way(layer, below):
-    """learning/ and experiments/ both use control/ (LEVEL); learning/ never reaches up into
-    experiments/, and control/ into neither."""
-    pkg = SRC / "doggo_sim" / "doggo_sim"
-    assert (pkg / layer).is_dir()
-    for path in (pkg / layer).rglob("*.py"):
-        bad = {m for m in _imports(path) if m.startswith(f"doggo_sim.{below}")}
-        assert not bad, f"{path.relative_to(pkg)} imports {sorted(bad)}"
+# The layers of doggo_sim (learning/ never imports experiments/, ...) and the import cycles:
+# tests/test_code_shape.py, on the workspace's resolved import graph.
 
 
 @pytest.mark.parametrize(
