@@ -304,6 +304,57 @@ class RosGraph:
         values = self.call(client, GetParameters.Request(names=list(names))).values
         return [parameter_value_to_python(v) for v in values]
 
+    def assert_interface(self, interface: Any, timeout: float = 15.0) -> None:
+        """The running node ``interface.name`` has exactly the topics and services of its
+        :class:`doggo_policy.node_params.NodeInterface` (types included), besides what every
+        rclpy node has.  An entry whose type is followed by a remark in parentheses is optional
+        (created only in some modes); every other entry must be there."""
+        name = interface.name.lstrip("/")
+        groups = {
+            "subscribes": self.node.get_subscriber_names_and_types_by_node,
+            "publishes": self.node.get_publisher_names_and_types_by_node,
+            "services": self.node.get_service_names_and_types_by_node,
+        }
+
+        def seen() -> dict[str, dict[str, str]]:
+            try:
+                return {
+                    g: {t: types[0] for t, types in f(name, "/") if not _standard(g, t)}
+                    for g, f in groups.items()
+                }
+            except (
+                Exception
+            ):  # the node is not in the graph yet (rclpy raises NodeNameNonExistentError)
+                return {}
+
+        def want(group: str) -> dict[str, tuple[str, bool]]:
+            return {t: (v.split()[0], " " in v) for t, v in getattr(interface, group).items()}
+
+        def matches() -> bool:
+            now = seen()
+            if not now:
+                return False
+            for g in groups:
+                expected = want(g)
+                extra = {t: ty for t, ty in now[g].items() if expected.get(t, ("",))[0] != ty}
+                missing = [
+                    t
+                    for t, (_, opt) in expected.items()
+                    if not (opt or t in now[g] or _standard(g, t))
+                ]
+                if extra or missing:
+                    return False
+            return True
+
+        end = time.monotonic() + timeout
+        while not matches():
+            if time.monotonic() > end:
+                pytest.fail(
+                    f"{name}'s graph differs from its INTERFACE: seen {seen()}, "
+                    f"declared { {g: want(g) for g in groups} }"
+                )
+            self.spin_for(0.2)
+
     def close(self) -> None:
         for p in self.processes:
             p.stop(timeout=5.0)
@@ -312,6 +363,26 @@ class RosGraph:
             n.destroy_node()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+#: Topics and services every rclpy node has, whatever its interface.
+_STANDARD_SERVICES = (
+    "describe_parameters",
+    "get_parameter_types",
+    "get_parameters",
+    "list_parameters",
+    "set_parameters",
+    "set_parameters_atomically",
+    "get_type_description",
+)
+
+
+def _standard(group: str, name: str) -> bool:
+    if group == "services":
+        return name.rsplit("/", 1)[-1] in _STANDARD_SERVICES
+    if group == "subscribes" and name == "/clock":  # rclpy's TimeSource under use_sim_time
+        return True
+    return name in ("/rosout", "/parameter_events")
 
 
 @pytest.fixture

@@ -25,7 +25,8 @@ estimate) and /diagnostics carries it as ``waiting_for``.  ``/balance/running``
 (not in safe hold), published on every change and with every /diagnostics message:
 ``tilt_monitor`` counts its warm-up from it and ``bench_node``'s interlock waits for it.
 
-Parameters (typed: a value of another type is refused).  Read-only, fixed at start (a
+Parameters (:class:`BalanceParams`; typed: a value of another type is refused, except an
+integer for a float).  Read-only, fixed at start (a
 ``ros2 param set`` is refused): ``policy`` (file, default the bundled one), ``rate_hz``,
 ``lockstep``, ``hold_pose`` (publish the nominal pose while the policy still runs and is
 checked: the held-joints run of a CG measurement), ``diagnostics_period_s``, ``executor``
@@ -40,20 +41,19 @@ import math
 import sys
 import time
 from collections import deque
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 
-from doggo_policy import contract, observation, policy_file, ros_util
+from doggo_policy import contract, node_params, observation, policy_file, ros_util
+from doggo_policy.node_params import param
 
 NODE_NAME = "balance"
 DEFAULT_MAX_TILT_DEG = 35.0
@@ -61,77 +61,63 @@ DEFAULT_RECOVER_PERIODS = 10
 LATENCY_WINDOW = 2000
 
 
-def _positive(value: float) -> str | None:
-    return None if math.isfinite(value) and value > 0.0 else "must be a finite number > 0"
-
-
-def _non_negative(value: float) -> str | None:
-    return None if math.isfinite(value) and value >= 0.0 else "must be a finite number >= 0"
-
-
 def _tilt_limit(value: float) -> str | None:
     return None if 0.0 < value <= 90.0 else "must be in (0, 90] deg"
 
 
-def _at_least_one(value: int) -> str | None:
-    return None if value >= 1 else "must be >= 1"
-
-
 @dataclass(frozen=True)
-class ParameterSpec:
-    """One parameter of the node: its default (which fixes its type), and how a value is checked."""
+class BalanceParams:
+    """The node's ROS parameters (:mod:`doggo_policy.node_params`)."""
 
-    name: str
-    default: object
-    description: str
-    read_only: bool = False
-    check: Callable[..., str | None] | None = None  #: why a value is refused, or None
-
-    def refusal(self, value: object) -> str | None:
-        """Why ``value`` is refused, or None."""
-        return None if self.check is None else self.check(value)
-
-
-PARAMETERS = (
-    ParameterSpec(
-        "policy", str(policy_file.bundled_policy_path()), "TorchScript file", read_only=True
-    ),
-    ParameterSpec(
-        "rate_hz", contract.CONTROL_RATE_HZ, "timer-mode rate [Hz]", read_only=True, check=_positive
-    ),
-    ParameterSpec("lockstep", False, "one command per /joint_states message", read_only=True),
-    ParameterSpec(
-        "hold_pose",
-        False,
-        "publish the nominal pose instead of the policy's targets (a CG run, joints held)",
-        read_only=True,
-    ),
-    ParameterSpec(
-        "diagnostics_period_s", 1.0, "/diagnostics period [s]", read_only=True, check=_positive
-    ),
-    ParameterSpec(
-        "max_tilt_deg", DEFAULT_MAX_TILT_DEG, "safe-hold trunk tilt [deg]", check=_tilt_limit
-    ),
-    ParameterSpec(
-        "stale_periods",
+    policy: str = param(str(policy_file.bundled_policy_path()), "TorchScript file")
+    rate_hz: float = param(
+        contract.CONTROL_RATE_HZ, "timer-mode rate", unit="Hz", check=node_params.positive
+    )
+    lockstep: bool = param(False, "one command per /joint_states message")
+    hold_pose: bool = param(
+        False, "publish the nominal pose instead of the policy's targets (a CG run, joints held)"
+    )
+    diagnostics_period_s: float = param(
+        1.0, "/diagnostics period", unit="s", check=node_params.positive
+    )
+    executor: str = node_params.executor_param()
+    max_tilt_deg: float = param(
+        DEFAULT_MAX_TILT_DEG, "safe-hold trunk tilt", unit="deg", read_only=False, check=_tilt_limit
+    )
+    stale_periods: float = param(
         float(contract.STALE_AFTER_PERIODS),
         "inputs older than this many control periods are stale",
-        check=_positive,
-    ),
-    ParameterSpec(
-        "recover_periods",
+        read_only=False,
+        check=node_params.positive,
+    )
+    recover_periods: int = param(
         DEFAULT_RECOVER_PERIODS,
         "healthy periods before leaving safe hold",
-        check=_at_least_one,
-    ),
-    ParameterSpec(
-        "wall_timeout_s",
+        read_only=False,
+        check=node_params.at_least(1),
+    )
+    wall_timeout_s: float = param(
         0.0,
-        "receive-age guard [s] (0: stale_periods periods, or 1 s under sim time)",
-        check=_non_negative,
-    ),
+        "receive-age guard (0: stale_periods periods, or 1 s under sim time)",
+        unit="s",
+        read_only=False,
+        check=node_params.non_negative,
+    )
+
+
+INTERFACE = node_params.NodeInterface(
+    name=NODE_NAME,
+    parameters=BalanceParams,
+    subscribes={
+        contract.topic("imu"): "sensor_msgs/msg/Imu",
+        contract.topic("joint_states"): "sensor_msgs/msg/JointState",
+    },
+    publishes={
+        contract.topic("joint_commands"): "sensor_msgs/msg/JointState",
+        contract.topic("diagnostics"): "diagnostic_msgs/msg/DiagnosticArray",
+        contract.RUNNING_TOPIC: "std_msgs/msg/Bool",
+    },
 )
-SPECS = {spec.name: spec for spec in PARAMETERS}
 
 
 class BalanceNode(Node):
@@ -139,17 +125,16 @@ class BalanceNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self._declare_parameters()
-        self.executor_kind = ros_util.declare_executor_parameter(self)
-        p = self.get_parameter
-        self.rate_hz = float(p("rate_hz").value)
+        start = node_params.declare(self, BalanceParams)
+        self.executor_kind = start.executor
+        self.rate_hz = start.rate_hz
         self.period_s = 1.0 / self.rate_hz
-        self.lockstep = bool(p("lockstep").value)
-        self.hold_pose = bool(p("hold_pose").value)
+        self.lockstep = start.lockstep
+        self.hold_pose = start.hold_pose
         self._apply_parameters()
 
         torch.set_num_threads(1)  # a small MLP: one thread is faster and has less jitter
-        self.policy = policy_file.load_policy(str(p("policy").value))
+        self.policy = policy_file.load_policy(start.policy)
         if self.rate_hz != contract.CONTROL_RATE_HZ:
             self.get_logger().warning(
                 f"rate_hz {self.rate_hz} differs from the trained {contract.CONTROL_RATE_HZ} Hz"
@@ -189,8 +174,7 @@ class BalanceNode(Node):
             self.create_timer(self.period_s, self._lockstep_fallback, clock=steady)
         else:
             self.create_timer(self.period_s, self._on_timer)
-        diag_period = max(0.05, float(p("diagnostics_period_s").value))
-        self.add_on_set_parameters_callback(self._check_parameters)
+        diag_period = max(0.05, start.diagnostics_period_s)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.create_timer(diag_period, self._publish_diagnostics, clock=steady)
         self._publish_running()
@@ -203,43 +187,25 @@ class BalanceNode(Node):
     # ---------------------------------------------------------------------------------------
     # Parameters
     # ---------------------------------------------------------------------------------------
-    def _declare_parameters(self) -> None:
-        """Declare :data:`PARAMETERS`, typed by their defaults; ValueError for a bad value."""
-        for spec in PARAMETERS:
-            descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-            value = self.declare_parameter(spec.name, spec.default, descriptor).value
-            why = spec.refusal(value)
-            if why:
-                raise ValueError(f"{spec.name} {why}, got {value!r}")
-
     def _apply_parameters(self) -> None:
         """Take the applied-on-set parameters' current values into the safety checks."""
-        p = self.get_parameter
+        now = node_params.current(self, BalanceParams)
         self.limits = observation.HealthLimits(
             period_s=self.period_s,
-            stale_periods=float(p("stale_periods").value),
-            max_tilt_rad=math.radians(float(p("max_tilt_deg").value)),
+            stale_periods=now.stale_periods,
+            max_tilt_rad=math.radians(now.max_tilt_deg),
         )
-        self.recover_periods = int(p("recover_periods").value)
-        wall = float(p("wall_timeout_s").value)
+        self.recover_periods = now.recover_periods
+        wall = now.wall_timeout_s
         if wall <= 0.0:
             stale = self.limits.stale_after_s
-            wall = max(stale, 1.0) if bool(p("use_sim_time").value) else stale
+            wall = max(stale, 1.0) if bool(self.get_parameter("use_sim_time").value) else stale
         self.wall_timeout_s = wall
-
-    def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Refuse a value its spec refuses (rclpy has already refused read-only ones and types)."""
-        for param in params:
-            spec = SPECS.get(param.name)
-            why = spec.refusal(param.value) if spec is not None else None
-            if why:
-                return SetParametersResult(successful=False, reason=f"{param.name} {why}")
-        return SetParametersResult(successful=True)
 
     def _on_parameters_set(self, params: list[Parameter]) -> None:
         self._apply_parameters()
-        for param in params:
-            self.get_logger().info(f"{param.name} = {param.value} (applied)")
+        for changed in params:
+            self.get_logger().info(f"{changed.name} = {changed.value} (applied)")
 
     # ---------------------------------------------------------------------------------------
     # Inputs

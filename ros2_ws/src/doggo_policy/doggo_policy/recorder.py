@@ -29,15 +29,14 @@ from __future__ import annotations
 import importlib
 import sys
 import time
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import (
@@ -52,7 +51,8 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from doggo_policy import contract, ros_util
+from doggo_policy import contract, node_params, ros_util
+from doggo_policy.node_params import param
 
 NODE_NAME = "record"
 #: Subscription depth: large so that a busy writer never drops a reliable sample.
@@ -106,22 +106,39 @@ def resolve_topics(requested: list[str]) -> list[contract.TopicSpec]:
     return out
 
 
+@dataclass(frozen=True)
+class RecorderParams:
+    """The node's ROS parameters (:mod:`doggo_policy.node_params`)."""
+
+    output: str = param("", "bag directory, must not exist ('': doggo_bag_<date>_<time>)")
+    topics: tuple[str, ...] = param(
+        (),
+        "contract keys or topic names to record (empty: every contract topic)",
+        ros_type="string_array",
+    )
+    flush_period_s: float = param(
+        1.0,
+        "close the pending chunk this often (0: only at 1 MiB)",
+        unit="s",
+        check=node_params.non_negative,
+    )
+
+
+INTERFACE = node_params.NodeInterface(
+    name=NODE_NAME,
+    parameters=RecorderParams,
+    subscribes={spec.name: spec.msg_type for spec in contract.TOPICS.values()},
+)
+
+
 class Recorder(Node):
     """Raw subscriptions -> rosbags MCAP writer."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self.declare_parameter("output", "")
-        self.declare_parameter("topics", Parameter.Type.STRING_ARRAY)
-        self.declare_parameter("flush_period_s", 1.0)
-        try:
-            requested = list(self.get_parameter("topics").value or [])
-        except ParameterUninitializedException:
-            requested = []
-        self.specs = resolve_topics(requested)
-        output = str(self.get_parameter("output").value) or datetime.now().strftime(
-            "doggo_bag_%Y%m%d_%H%M%S"
-        )
+        start = node_params.declare(self, RecorderParams)
+        self.specs = resolve_topics(list(start.topics))
+        output = start.output or datetime.now().strftime("doggo_bag_%Y%m%d_%H%M%S")
         self.path = Path(output)
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -149,9 +166,8 @@ class Recorder(Node):
                     matched=lambda st, topic=spec.name: self._on_matched(topic, st)  # type: ignore[misc]  # per-topic binding
                 ),
             )
-        flush = float(self.get_parameter("flush_period_s").value)
-        if flush > 0.0:
-            self.create_timer(flush, self.flush_chunk)
+        if start.flush_period_s > 0.0:
+            self.create_timer(start.flush_period_s, self.flush_chunk)
         self.get_logger().info(
             f"recording {len(self.specs)} topics to {self.path} (MCAP, rosbag2 v9)"
         )

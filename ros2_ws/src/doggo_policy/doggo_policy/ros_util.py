@@ -17,6 +17,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from doggo_policy.node_params import EXECUTORS
+
 OK = 0
 WARN = 1
 ERROR = 2
@@ -85,10 +87,6 @@ def joint_state_by_name(
 def stamp_to_sec(stamp) -> float:
     """builtin_interfaces/Time -> float seconds."""
     return float(stamp.sec) + float(stamp.nanosec) * 1e-9
-
-
-#: Executors a node can be spun with (parameter ``executor``).
-EXECUTORS = ("events", "single")
 
 
 def make_executor(kind: str, context: Context) -> Executor:

@@ -24,15 +24,16 @@ import json
 import math
 import sys
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64
 
-from doggo_policy import contract, metrics, ros_util
+from doggo_policy import contract, metrics, node_params, ros_util
+from doggo_policy.node_params import param
 
 NODE_NAME = "tilt_monitor"
 #: Values of the ``warmup_from`` parameter.
@@ -140,33 +141,57 @@ def summary_line(s: dict[str, Any]) -> str:
     )
 
 
+@dataclass(frozen=True)
+class TiltMonitorParams:
+    """The node's ROS parameters (:mod:`doggo_policy.node_params`)."""
+
+    warmup_s: float = param(
+        0.0,
+        "pairs this soon after the origin are skipped",
+        unit="s",
+        check=node_params.non_negative,
+    )
+    max_pair_gap_s: float = param(
+        0.05, "largest robot-bench stamp gap of a pair", unit="s", check=node_params.positive
+    )
+    summary_json: str = param("", "file the summary is written to at shutdown ('' for none)")
+    warmup_from: str = param(
+        "first_message",
+        "origin of warmup_s: first_message, or running (/balance/running)",
+        check=node_params.one_of(*WARMUP_FROM),
+    )
+    executor: str = node_params.executor_param()
+
+
+INTERFACE = node_params.NodeInterface(
+    name=NODE_NAME,
+    parameters=TiltMonitorParams,
+    subscribes={
+        contract.topic("imu"): "sensor_msgs/msg/Imu",
+        contract.topic("bench_imu"): "sensor_msgs/msg/Imu",
+        contract.RUNNING_TOPIC: "std_msgs/msg/Bool (with warmup_from running)",
+    },
+    publishes={
+        contract.topic("tilt_robot"): "std_msgs/msg/Float64",
+        contract.topic("tilt_bench"): "std_msgs/msg/Float64",
+        contract.topic("eta_pf"): "std_msgs/msg/Float64",
+    },
+)
+
+
 class TiltMonitor(Node):
     """ROS wrapper of :class:`TiltPairing`."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        dyn = ParameterDescriptor(dynamic_typing=True)
-        self.declare_parameter("warmup_s", 0.0, dyn)
-        self.declare_parameter("max_pair_gap_s", 0.05, dyn)
-        self.declare_parameter("summary_json", "")
-        self.declare_parameter(
-            "warmup_from",
-            "first_message",
-            ParameterDescriptor(
-                description="origin of warmup_s: first_message, or running (/balance/running)",
-                read_only=True,
-            ),
-        )
-        self.executor_kind = ros_util.declare_executor_parameter(self)
-        warmup_from = str(self.get_parameter("warmup_from").value)
-        if warmup_from not in WARMUP_FROM:
-            raise ValueError(f"warmup_from must be one of {WARMUP_FROM}, got {warmup_from!r}")
+        start = node_params.declare(self, TiltMonitorParams)
+        self.executor_kind = start.executor
         self.pairing = TiltPairing(
-            warmup_s=float(self.get_parameter("warmup_s").value),
-            max_pair_gap_s=float(self.get_parameter("max_pair_gap_s").value),
-            wait_for_start=warmup_from == "running",
+            warmup_s=start.warmup_s,
+            max_pair_gap_s=start.max_pair_gap_s,
+            wait_for_start=start.warmup_from == "running",
         )
-        self.summary_json = str(self.get_parameter("summary_json").value)
+        self.summary_json = start.summary_json
         qos = ros_util.CONTROL_QOS
         self.pub_robot = self.create_publisher(Float64, contract.topic("tilt_robot"), qos)
         self.pub_bench = self.create_publisher(Float64, contract.topic("tilt_bench"), qos)

@@ -15,7 +15,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import Imu, JointState
 from torch import nn
 
-from doggo_policy import contract, policy_file, ros_util
+from doggo_policy import balance_node, contract, policy_file, ros_util
 from doggo_policy.orientation import remove_yaw
 
 MODULE = "doggo_policy.balance_node"
@@ -295,6 +295,7 @@ def test_parameters_are_read_only_or_applied_on_set(ros, random_policy) -> None:
     ros.start(MODULE, policy=path, lockstep=True, recover_periods=1, diagnostics_period_s=0.2)
     phys = FakePhysics(ros)
     phys.wait_connected()
+    ros.assert_interface(balance_node.INTERFACE)
     np.testing.assert_allclose(phys.exchange(), phys.expected(policy), atol=1e-5)
     read_only = {
         "policy": "/no/such.pt",
@@ -316,15 +317,15 @@ def test_parameters_are_read_only_or_applied_on_set(ros, random_policy) -> None:
     for name, (value, why) in refused.items():
         (res,) = ros.set_parameters("balance", **{name: value})
         assert not res.successful and why in res.reason, (name, res.reason)
-    (res,) = ros.set_parameters("balance", max_tilt_deg=3)  # an INTEGER for a DOUBLE
-    assert not res.successful and "Wrong parameter type" in res.reason, res.reason
+    (res,) = ros.set_parameters("balance", max_tilt_deg="3")  # a STRING for a number
+    assert not res.successful and "max_tilt_deg must be a number" in res.reason, res.reason
     # Nothing refused changed anything: the 5 deg trunk still runs the policy.
     np.testing.assert_allclose(phys.exchange(), phys.expected(policy), atol=1e-5)
 
     start = len(phys.diagnostics)
-    (res,) = ros.set_parameters("balance", max_tilt_deg=3.0)
+    (res,) = ros.set_parameters("balance", max_tilt_deg=3)  # an integer is taken for a float
     assert res.successful, res.reason
-    assert ros.get_parameters("balance", "max_tilt_deg") == [3.0]
+    assert ros.get_parameters("balance", "max_tilt_deg") == [3]
     np.testing.assert_allclose(phys.exchange(), NOMINAL, atol=1e-9)  # 5 deg > 3 deg: hold
     phys.wait_diag(ros_util.ERROR, "trunk tilt 5.0 deg", start)
     results = ros.set_parameters("balance", max_tilt_deg=35.0, recover_periods=3)
@@ -335,7 +336,7 @@ def test_parameters_are_read_only_or_applied_on_set(ros, random_policy) -> None:
     phys.assert_all_commands_safe()
     rc, _, err = ros.processes[0].stop(signal.SIGINT)
     assert rc == 0, err
-    assert "max_tilt_deg = 3.0 (applied)" in err
+    assert "max_tilt_deg = 3 (applied)" in err
 
 
 @pytest.mark.parametrize("kind", ["corrupt", "missing"])
@@ -359,7 +360,7 @@ def test_unknown_executor_exits_with_one_line(ros) -> None:
 @pytest.mark.parametrize(
     ("param", "why"),
     [
-        ({"max_tilt_deg": 35}, "expecting type 'DOUBLE'"),  # typed: 35 is an INTEGER
+        ({"max_tilt_deg": "steep"}, "max_tilt_deg must be a number, got 'steep'"),
         ({"recover_periods": 0}, "recover_periods must be >= 1, got 0"),
         ({"rate_hz": 0.0}, "rate_hz must be a finite number > 0, got 0.0"),
     ],

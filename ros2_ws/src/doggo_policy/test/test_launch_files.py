@@ -119,6 +119,14 @@ def dataclass_parameters(module: str, source: str) -> set[str]:
     return {f.name for c in classes for f in dataclasses.fields(getattr(mod, c))}
 
 
+def interface_parameters(module: str) -> set[str]:
+    """The parameters of a module's ``INTERFACE`` (:class:`doggo_policy.node_params.NodeInterface`)."""
+    interface = getattr(importlib.import_module(module), "INTERFACE", None)
+    if interface is None or interface.parameters is None:
+        return set()
+    return {f.name for f in dataclasses.fields(interface.parameters)}
+
+
 def launch_nodes(name: str) -> list[tuple[str, str, list[str]]]:
     root = ET.parse(LAUNCH / name).getroot()
     assert root.tag == "launch"
@@ -160,7 +168,7 @@ def test_node_exec_and_params_declared(
     module = SRC / pkg / (scripts[exe].replace(".", "/") + ".py")
     assert module.is_file(), f"{launch_file}: {pkg} {exe}: module {module} is not written yet"
     source = module.read_text()
-    from_config = dataclass_parameters(scripts[exe], source)
+    from_config = dataclass_parameters(scripts[exe], source) | interface_parameters(scripts[exe])
     declared = declared_parameters(source) | from_config | RCLPY_PARAMETERS
     missing = [p for p in params if p not in declared]
     assert not missing, f"{launch_file}: {pkg} {exe} does not declare {missing} ({module})"

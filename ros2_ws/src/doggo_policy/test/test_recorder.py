@@ -13,7 +13,7 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
 
-from doggo_policy import contract
+from doggo_policy import contract, recorder
 from doggo_policy.recorder import resolve_topics
 
 
@@ -50,6 +50,7 @@ def test_recorder_bag_reads_back(ros, tmp_path: Path, sig: int) -> None:
         timeout=20.0,
         what="recorder discovery",
     )
+    ros.assert_interface(recorder.INTERFACE)
     counts = {"imu": 40, "joint_states": 30, "tilt_robot": 20}
     for i in range(max(counts.values())):
         if i < counts["imu"]:

@@ -14,7 +14,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from doggo_policy import contract, ros_util
+from doggo_policy import contract, ros_util, tilt_monitor
 from doggo_policy.tilt_monitor import TiltPairing
 
 T0_NS = 100_000_000_000
@@ -175,6 +175,7 @@ def test_tilt_monitor_numbers(ros, tmp_path: Path, executor: str) -> None:
         timeout=20.0,
         what="tilt_monitor discovery",
     )
+    ros.assert_interface(tilt_monitor.INTERFACE)
     _handshake(ros, pub_bench, got)
     _publish_burst(ros, pub_robot, pub_bench)
     _check_published_tilts(ros, got)
