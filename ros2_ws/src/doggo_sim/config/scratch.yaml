@@ -1,7 +1,8 @@
-# SAC from scratch, the paper's setting: no demonstrations, no warm start, no randomisation;
+# SAC from scratch on the nominal robot: no demonstrations, no warm start, no randomisation;
 # the paper's 5 % observation / action noise and an automatic disturbance curriculum that
-# promotes on success and demotes on a fall. (Issue 15's first config; its measured curve is in
-# docs/experiments.md, "SAC from scratch with SB3".)
+# promotes on success and demotes on a fall.  Not the paper's reward alone: Eq. 2 (reward_k)
+# plus tilt, action-rate, drift and swing shaping terms (weights below).  Its measured curves:
+# docs/training.md, "SAC from scratch: scratch.yaml and scratch_rig.yaml".
 seed: 0
 total_steps: 400000
 env:

@@ -19,7 +19,7 @@ env:
   drift_weight: 2.0
   # Leg swing off the stand pose (rad^2, summed over the legs): levelling needs only the legs'
   # lengths; without this term SAC's policies swing them, shuffle their feet and walk off the
-  # bench in about two minutes (4 mm/s; docs/experiments.md).
+  # bench in about two minutes (4 mm/s; docs/experiments/imu-mount-and-swing.md).
   swing_weight: 20.0
   max_drift_m: 0.3
   curriculum: true
@@ -28,7 +28,7 @@ sac:
   actor_lr_scale: 0.1
   batch_size: 256
   # 0.8, not 0.99: with 0.99 the critic's action gradient drives the warm-started actor into a
-  # saturated posture within a few thousand updates (docs/experiments.md); 0.8 degrades it far less.
+  # saturated posture within a few thousand updates (docs/experiments/discount-and-collapse.md); 0.8 degrades it far less.
   gamma: 0.8
   learning_starts: 500
   ent_coef: auto_0.005
