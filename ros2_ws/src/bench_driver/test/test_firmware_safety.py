@@ -1,5 +1,10 @@
 """Safety of the real sketch on the host harness: a stalled loop, homing switches, the bench
-IMU's bring-up and the stepper DIR timing (faults of the "Rig hardening" issue)."""
+IMU's bring-up and the stepper DIR timing (faults of the "Rig hardening" issue); the hardware
+e-stop (issue 31 item 7), debounced inputs and the clamped feedforward (issue 31 round 2).
+
+The e-stop input has an edge interrupt (``attachInterrupt(..., CHANGE)``) that the harness runs
+at each edge's time; ``bounce_us`` makes every contact change chatter before it settles and
+``glitch_us`` injects a short triggered pulse (EMI) on the e-stop or a lower switch."""
 
 from __future__ import annotations
 
@@ -13,11 +18,12 @@ import pytest
 
 from bench_driver import gen_firmware_header as gen
 from bench_driver import protocol as proto
+from bench_driver.profiles import STROKE_LIMIT_M
 
 CONFIG = gen.HEADER_PATH.parent / "bench_config.h"
 START_STEPS = 2000  #: harness: each motor starts this many steps above its lower switch
 DIR_SETUP_US = 5  #: TB6600 / DM542 datasheets: DIR >= 5 us ahead of the PUL edge
-S, F, ST, T = proto.STATUS, proto.FAULT, proto.STATE, proto.TIMING
+S, F, ST, T, LIM = proto.STATUS, proto.FAULT, proto.STATE, proto.TIMING, proto.LIMITS
 HELLO = proto.encode("HELLO", 1, protocol_version=proto.PROTOCOL_VERSION)
 Run = Callable[..., Any]
 
@@ -118,3 +124,93 @@ def test_dir_is_set_up_before_every_step(run_firmware: Run) -> None:
     assert run.summary["count 0"] == run.summary["pos 0"] - START_STEPS  # no +-1 step errors
     m = re.search(r"#define DIR_SETUP_US (\d+)u", CONFIG.read_text())
     assert m and int(m.group(1)) >= DIR_SETUP_US
+
+
+BOUNCE_US = 3000  #: a mushroom button's contact bounce, settled within 3 ms
+
+
+def replies(run: Any, name: str) -> list[tuple[str, int]]:
+    """(ACK / NACK, error) answers to ``name``, in order."""
+    mid = proto.MSG[name]
+    return [
+        (m.name, m.fields.get("error", 0))
+        for m in run.msgs
+        if m.name in ("ACK", "NACK") and m.fields["acked_id"] == mid
+    ]
+
+
+def test_estop_brakes_the_steppers_and_home_clears_it_after_release(run_firmware: Run) -> None:
+    """Pressed while running (bouncing): the step ISR brakes at a_estop, ESTOP latches and is
+    reported while pressed; HOME is refused until the button is released, then accepted."""
+    recs = running_records(5600)
+    recs += [(6100, proto.encode("HOME", 200)), (6500, proto.encode("HOME", 201))]
+    run = run_firmware(6800, recs, estop_ms=5600, estop_release_ms=6200, bounce_us=BOUNCE_US)
+    t0 = run.summary["t0_us"]
+    press = t0 + 5_600_000
+    steps = [t for t in all_steps(run) if t < t0 + 6_500_000]  # before the second HOME
+    assert sum(press - 20_000 <= t < press for t in steps) > 100  # moving fast when pressed
+    brake_us = 1e6 * LIM["v_max_m_s"] / LIM["a_estop_m_s2"]
+    tripped_by = press + BOUNCE_US + 1000 * T["estop_debounce_ms"] + 20  # last edge + hold
+    assert press + BOUNCE_US < steps[-1] <= tripped_by + brake_us + 1000  # braked, not cut
+    assert all(run.summary[f"pos {k}"] == run.summary[f"count {k}"] for k in range(3))
+    assert run.summary["driver_enable_level"] == 0  # drivers kept enabled, holding
+    tel = run.telemetry()
+    pressed = [t for t in tel if tripped_by + 1000 < t["due_time_us"] < t0 + 6_100_000]
+    assert pressed and all(t["state"] == ST["FAULT"] for t in pressed)
+    assert all(t["faults"] & F["ESTOP"] and t["status"] & S["ESTOP_PRESSED"] for t in pressed)
+    assert pressed[-1]["velocity_m_s"] == (0.0, 0.0, 0.0)
+    assert replies(run, "HOME")[-2:] == [("NACK", proto.ERROR["FAULT_LATCHED"]), ("ACK", 0)]
+    after = [t for t in tel if t["due_time_us"] > t0 + 6_510_000]
+    assert after and all(t["state"] == ST["HOMING"] for t in after)
+    assert not any(t["status"] & S["ESTOP_PRESSED"] for t in after)
+
+
+def test_a_glitch_on_the_estop_input_is_ignored(run_firmware: Run) -> None:
+    """A 1.5 ms pulse (< the debounce time) on the e-stop input does not stop the bench."""
+    run = run_firmware(6000, running_records(6000), estop_glitch_ms=5600, glitch_us=1500)
+    tel = [t for t in run.telemetry() if t["due_time_us"] > run.summary["t0_us"] + 5_100_000]
+    assert tel and all(t["state"] == ST["RUNNING"] for t in tel)
+    assert not any(t["faults"] & F["ESTOP"] for t in tel)
+
+
+def test_an_estop_pressed_in_a_hung_loop_still_brakes(run_firmware: Run) -> None:
+    """The e-stop is decided in the step ISR: pressed while loop() spins in a USB write."""
+    run = run_firmware(
+        5700, running_records(5700), in_stall_ms=5600, in_stall_for_ms=1000, estop_ms=5601
+    )
+    block = run.times("B")[0]
+    assert all_steps(run)[-1] <= block + 1e6 * LIM["v_max_m_s"] / LIM["a_estop_m_s2"] + 6000
+
+
+def test_homing_ignores_a_switch_glitch_and_bounce(run_firmware: Run) -> None:
+    """A 1.5 ms glitch on a lower switch during the fast seek, and bouncing contacts: homing
+    still ends at mid travel, zeroed at the switch's first contact."""
+    run = run_firmware(
+        5000,
+        [(0, HELLO), (4, proto.encode("HOME", 2))],
+        low_glitch_ms=200,
+        glitch_us=1500,
+        bounce_us=BOUNCE_US,
+    )
+    last = run.telemetry()[-1]
+    assert last["state"] == ST["IDLE"] and last["status"] & S["HOMED"], last
+    assert last["faults"] == 0
+    for k in range(3):  # mid travel, and the counter agrees with the motor to within a step
+        assert abs(run.summary[f"pos {k}"] - run.summary[f"count {k}"]) <= 1
+        assert abs(last["position_m"][k]) < 1e-5
+
+
+def test_a_target_clamped_at_the_soft_limit_drops_its_feedforward(run_firmware: Run) -> None:
+    """Setpoints ramping past the soft limit at 0.12 m/s: the axis stops at the limit (the
+    feedforward once carried it v_ff / KP = 3 mm past it: SOFT_LIMIT)."""
+    recs = [(0, HELLO), (4, proto.encode("HOME", 2)), (5000, proto.encode("START", 3))]
+    for i, t in enumerate(range(5010, 7000, 10)):
+        s = min(0.12 * (t - 5010) / 1000, 0.12)
+        fields = {"host_time_us": t * 1000, "stroke_m": (s, 0.0, 0.0)}
+        recs.append((t, proto.encode("SETPOINT", (4 + i) & 0xFF, fields)))
+    tel = run_firmware(7000, recs).telemetry()
+    run_tel = [t for t in tel if t["due_time_us"] > 5_100_000]
+    assert run_tel and all(t["state"] == ST["RUNNING"] for t in run_tel)
+    assert not any(t["faults"] & F["SOFT_LIMIT"] for t in tel)
+    peak = max(t["position_m"][0] for t in run_tel)
+    assert math.isclose(peak, STROKE_LIMIT_M, abs_tol=2e-4)

@@ -1,6 +1,6 @@
 /* Minimal host stand-in for the Arduino SAM core (ArduinoCore-sam), only to compile and run
  * bench_due.ino in tests.  Signatures follow cores/arduino/{wiring.h, wiring_digital.h,
- * watchdog.h, USB/USBAPI.h}; the behaviour is modelled in harness.cpp. */
+ * watchdog.h, WInterrupts.h, USB/USBAPI.h}; the behaviour is modelled in harness.cpp. */
 #pragma once
 #include <math.h>
 #include <stddef.h>
@@ -12,6 +12,11 @@
 #define INPUT 0
 #define OUTPUT 1
 #define INPUT_PULLUP 2
+/* cores/arduino/wiring_constants.h interrupt modes, variants/arduino_due_x/variant.h */
+#define CHANGE 2
+#define FALLING 3
+#define RISING 4
+#define digitalPinToInterrupt(p) ((p) < 79 ? (p) : -1)
 
 void pinMode(uint8_t pin, uint8_t mode);
 void digitalWrite(uint8_t pin, uint8_t value);
@@ -20,6 +25,8 @@ uint32_t millis();
 uint32_t micros();
 void delay(uint32_t ms);
 void noInterrupts();
+/* cores/arduino/WInterrupts.h */
+void attachInterrupt(uint32_t pin, void (*callback)(void), uint32_t mode);
 void interrupts();
 
 /* cores/arduino/watchdog.h */

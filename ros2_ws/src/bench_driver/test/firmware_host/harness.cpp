@@ -16,13 +16,22 @@
  *   high_stuck=K   axis K's upper switch reads triggered always
  *   imu_from_ms=N  the MPU9250 answers only from N ms after setup (NACKs before)
  *   imu_who=V      its WHO_AM_I (default 0x71 = MPU9250)
+ *   estop_ms=N, estop_release_ms=M  the e-stop button is pressed at N ms (released at M)
+ *   bounce_us=B    every contact change (e-stop press / release, a motor crossing a limit
+ *                  switch) chatters for B us before it settles: 7 levels, new, old, new, ...
+ *   glitch_us=G, estop_glitch_ms=N, low_glitch_ms=N  a G us pulse that reads triggered
+ *                  on the e-stop input / axis 0's lower switch at N ms (EMI), then released
  * stdout = every byte the host received; stderr = "count K n" (the firmware's step counter)
  * and "pos K n" (steps the motor made, above its lower switch) per axis, "wdt_max_gap_us n"
- * (longest time between watchdogReset calls), "t0_us n" (when setup() returned).
+ * (longest time between watchdogReset calls), "t0_us n" (when setup() returned),
+ * "driver_enable_level n" (the drivers' enable pin at the end, LOW = enabled).
  *
  * Timing: the step ISR (stepTick) runs every 20 us, loop() every 100 us.  The motor starts 2000
  * steps above its lower switch (pins 22-24, triggered at or below it); the upper switches (pins
- * 25-27) sit 0.19 m above it; the e-stop never triggers; drivers are taken as enabled. */
+ * 25-27) sit 0.19 m above it; drivers are taken as enabled.  The e-stop input (pin 28) has
+ * its edge interrupt (attachInterrupt, WInterrupts.c: the PIO handler calls the pin's callback
+ * on each edge, CHANGE = both) run at the edge's time, between step ticks; pinMode INPUT_PULLUP
+ * leaves the PIO input filter off (pio.c PIO_SetInput), so bounce reaches the pins. */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -45,6 +54,9 @@ struct Options {
   int high_stuck = -1;
   uint32_t imu_from_ms = 0;
   int imu_who = 0x71;
+  uint32_t estop_ms = UINT32_MAX, estop_release_ms = UINT32_MAX;
+  uint32_t bounce_us = 0, glitch_us = 0;
+  uint32_t estop_glitch_ms = UINT32_MAX, low_glitch_ms = UINT32_MAX;
 };
 static Options g_opt;
 static FILE *g_trace = nullptr;
@@ -94,9 +106,55 @@ static void wdtCheck() {
   throw WatchdogReset();
 }
 
+/* ---- the e-stop input's edges and its interrupt (WInterrupts.c attachInterrupt) ---- */
+static void (*g_estop_cb)(void) = nullptr;
+static std::vector<std::pair<uint64_t, int>> g_estop_edges; /* (t_us absolute, level) */
+static size_t g_estop_next = 0;
+static int g_estop_level = LOW;
+
+/* A contact change at t to level: with bounce, 7 levels over bounce_us ending at level. */
+static void addContactChange(uint64_t t, int level) {
+  int n = g_opt.bounce_us ? 7 : 1;
+  for (int i = 0; i < n; ++i) {
+    uint64_t at = t + (uint64_t)g_opt.bounce_us * i / 6;
+    g_estop_edges.push_back({at, (n - 1 - i) % 2 == 0 ? level : !level});
+  }
+}
+
+/* The e-stop's schedule, once setup() has returned (times from then). */
+static void scheduleEstop() {
+  uint64_t t0 = g_t0;
+  if (g_opt.estop_glitch_ms != UINT32_MAX) {
+    g_estop_edges.push_back({t0 + 1000ull * g_opt.estop_glitch_ms, HIGH});
+    g_estop_edges.push_back({t0 + 1000ull * g_opt.estop_glitch_ms + g_opt.glitch_us, LOW});
+  }
+  if (g_opt.estop_ms != UINT32_MAX) addContactChange(t0 + 1000ull * g_opt.estop_ms, HIGH);
+  if (g_opt.estop_release_ms != UINT32_MAX) {
+    addContactChange(t0 + 1000ull * g_opt.estop_release_ms, LOW);
+  }
+}
+
+/* Edges up to t: each changes the pin, then its interrupt runs (CHANGE: every edge). */
+static void deliverEdges(uint64_t t) {
+  while (g_estop_next < g_estop_edges.size() && g_estop_edges[g_estop_next].first <= t) {
+    const auto &e = g_estop_edges[g_estop_next++];
+    if (e.first > g_us) g_us = e.first;
+    if (e.second == g_estop_level) continue;
+    g_estop_level = e.second;
+    g_in_isr = true;
+    if (g_estop_cb) g_estop_cb();
+    g_in_isr = false;
+  }
+}
+
+void attachInterrupt(uint32_t pin, void (*callback)(void), uint32_t mode) {
+  if (pin == 28 && mode == CHANGE) g_estop_cb = callback; /* PIN_ESTOP */
+}
+
 /* Let time run to t: the timer interrupts due meanwhile, the watchdog, the end of the run. */
 static void advanceTo(uint64_t t) {
   while (g_next_tick <= t) {
+    deliverEdges(g_next_tick);
     g_us = g_next_tick;
     g_next_tick += kTickUs;
     wdtCheck();
@@ -105,6 +163,7 @@ static void advanceTo(uint64_t t) {
     g_in_isr = false;
     if (g_us >= g_end) throw EndOfRun();
   }
+  deliverEdges(t);
   if (t > g_us) g_us = t;
   wdtCheck();
   if (g_us >= g_end) throw EndOfRun();
@@ -263,6 +322,8 @@ static const int32_t kStartSteps = 2000;                            /* above the
 static const int32_t kUpperSwitchSteps = (int32_t)(0.19f * STEPS_PER_M); /* 95 mm each side */
 static uint8_t g_pin[64];
 static int32_t g_pos[3] = {kStartSteps, kStartSteps, kStartSteps};
+static uint64_t g_low_change[3] = {UINT64_MAX, UINT64_MAX, UINT64_MAX}; /* last contact change */
+static uint64_t g_high_change[3] = {UINT64_MAX, UINT64_MAX, UINT64_MAX};
 static const uint8_t kStep[3] = {PIN_STEP_0, PIN_STEP_1, PIN_STEP_2};
 static const uint8_t kDir[3] = {PIN_DIR_0, PIN_DIR_1, PIN_DIR_2};
 
@@ -291,21 +352,39 @@ void digitalWrite(uint8_t pin, uint8_t value) {
   int s = axisOf(kStep, pin);
   if (s >= 0 && old == LOW && value == HIGH) { /* the driver steps on the rising edge */
     uint8_t dir = g_pin[kDir[s]];
+    bool low = g_pos[s] <= 0, high = g_pos[s] >= kUpperSwitchSteps;
     g_pos[s] += dir == DIR_UP_LEVEL ? 1 : -1;
+    if (low != (g_pos[s] <= 0)) g_low_change[s] = g_us;
+    if (high != (g_pos[s] >= kUpperSwitchSteps)) g_high_change[s] = g_us;
     if (g_trace) fprintf(g_trace, "S %llu %d %u\n", (unsigned long long)g_us, s, dir);
   }
   if (preempted) advanceTo(g_next_tick);
 }
 
+/* A switch contact that changed at ``changed`` to ``contact``: chattering for bounce_us. */
+static bool bouncing(bool contact, uint64_t changed) {
+  if (changed == UINT64_MAX || g_us - changed >= g_opt.bounce_us) return contact;
+  uint64_t phase = (g_us - changed) * 7 / g_opt.bounce_us; /* 7 levels: new, old, new, ... */
+  return phase % 2 == 0 ? contact : !contact;
+}
+
+/* The glitch of ``at_ms`` (glitch_us long) is on now. */
+static bool glitch(uint32_t at_ms) {
+  return at_ms != UINT32_MAX && elapsedMs(at_ms) && g_us - g_t0 < 1000ull * at_ms + g_opt.glitch_us;
+}
+
 int digitalRead(uint8_t pin) {
   if (pin >= PIN_LIMIT_LOW_0 && pin <= PIN_LIMIT_LOW_2) {
     int k = pin - PIN_LIMIT_LOW_0;
-    return (k == g_opt.low_broken || g_pos[k] <= 0) ? HIGH : LOW;
+    bool hit = bouncing(g_pos[k] <= 0, g_low_change[k]) || (k == 0 && glitch(g_opt.low_glitch_ms));
+    return (k == g_opt.low_broken || hit) ? HIGH : LOW;
   }
   if (pin >= PIN_LIMIT_HIGH_0 && pin <= PIN_LIMIT_HIGH_2) {
     int k = pin - PIN_LIMIT_HIGH_0;
-    return (k == g_opt.high_stuck || g_pos[k] >= kUpperSwitchSteps) ? HIGH : LOW;
+    bool hit = bouncing(g_pos[k] >= kUpperSwitchSteps, g_high_change[k]);
+    return (k == g_opt.high_stuck || hit) ? HIGH : LOW;
   }
+  if (pin == PIN_ESTOP) return g_estop_level;
   return LOW;
 }
 
@@ -326,6 +405,12 @@ static void parseOption(const char *arg) {
   else if (key == "high_stuck") g_opt.high_stuck = (int)n;
   else if (key == "imu_from_ms") g_opt.imu_from_ms = (uint32_t)n;
   else if (key == "imu_who") g_opt.imu_who = (int)n;
+  else if (key == "estop_ms") g_opt.estop_ms = (uint32_t)n;
+  else if (key == "estop_release_ms") g_opt.estop_release_ms = (uint32_t)n;
+  else if (key == "bounce_us") g_opt.bounce_us = (uint32_t)n;
+  else if (key == "glitch_us") g_opt.glitch_us = (uint32_t)n;
+  else if (key == "estop_glitch_ms") g_opt.estop_glitch_ms = (uint32_t)n;
+  else if (key == "low_glitch_ms") g_opt.low_glitch_ms = (uint32_t)n;
 }
 
 static void readChunks() {
@@ -369,6 +454,7 @@ int main(int argc, char **argv) {
     setup();
     g_t0 = g_us;
     g_end = g_t0 + 1000ull * ms;
+    scheduleEstop();
     runLoop();
   } catch (const WatchdogReset &) {
   } catch (const EndOfRun &) {
@@ -379,6 +465,7 @@ int main(int argc, char **argv) {
   }
   fprintf(stderr, "wdt_max_gap_us %llu\nt0_us %llu\n", (unsigned long long)g_wdt_max_gap,
           (unsigned long long)g_t0);
+  fprintf(stderr, "driver_enable_level %u\n", g_pin[PIN_DRIVER_ENABLE]);
   if (g_trace) fclose(g_trace);
   return 0;
 }

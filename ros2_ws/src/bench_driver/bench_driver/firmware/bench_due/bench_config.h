@@ -32,7 +32,7 @@
 #define PIN_LIMIT_HIGH_0 25   /* over-travel switches at the top */
 #define PIN_LIMIT_HIGH_1 26
 #define PIN_LIMIT_HIGH_2 27
-#define PIN_ESTOP 28          /* NC mushroom button to GND */
+#define PIN_ESTOP 28          /* NC mushroom button to GND (its own edge interrupt) */
 #define PIN_STATUS_LED 13
 /* Switches are normally-closed to GND with INPUT_PULLUP: HIGH = triggered or wire broken. */
 #define SWITCH_TRIGGERED HIGH
@@ -65,6 +65,14 @@
 /* Hardware watchdog (SAM WDT, 1/256 s resolution): resets the board when loop() hangs. */
 #define WATCHDOG_MS BENCH_WATCHDOG_MS
 #define CONTROL_PERIOD_US 1000u      /* motion law at 1 kHz */
+/* Debounce.  pinMode(INPUT_PULLUP) leaves the SAM's PIO input filter off (ArduinoCore-sam
+ * wiring_digital.c pinMode -> pio.c PIO_SetInput without PIO_DEBOUNCE: PIO_IFDR), so contact
+ * bounce and EMI glitches reach digitalRead.  The e-stop trips once its input has read
+ * triggered for ESTOP_DEBOUNCE_TICKS step-ISR ticks since its last edge (edge interrupt,
+ * attachInterrupt CHANGE); a limit switch counts as triggered after SWITCH_DEBOUNCE_SAMPLES
+ * consecutive triggered control steps (the first of them marks the contact). */
+#define ESTOP_DEBOUNCE_TICKS (BENCH_ESTOP_DEBOUNCE_MS * (STEP_ISR_HZ / 1000u))
+#define SWITCH_DEBOUNCE_SAMPLES (BENCH_SWITCH_DEBOUNCE_MS * 1000u / CONTROL_PERIOD_US + 1u)
 #define RX_INTERBYTE_TIMEOUT_MS 20u  /* partial frame older than this = truncated */
 
 /* Gyro B mounted chip-down under the platform: platform = sensor rotated 180 deg about x. */

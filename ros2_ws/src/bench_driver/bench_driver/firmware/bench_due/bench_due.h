@@ -22,6 +22,7 @@ struct Axis {
 
 /* motion.ino */
 void stepTick();
+void estopEdge();
 static void startStepTimer();
 static void setStepVelocity(uint8_t k, float v);
 static bool stepsAtRest();

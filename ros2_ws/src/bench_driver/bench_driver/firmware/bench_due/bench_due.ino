@@ -51,6 +51,15 @@ static uint8_t dir_wait[3];              /* ticks before a step may follow a DIR
 static bool step_high[3];
 static volatile uint32_t control_ticks_ago = 0; /* step ticks since the control step ran */
 static volatile bool control_stalled = false;   /* latched by the ISR, cleared by the loop */
+static volatile uint32_t isr_ticks = 0;         /* step ISR ticks since boot (wraps) */
+static volatile uint32_t estop_edge_tick = 0;   /* tick of the e-stop input's last edge */
+static volatile uint8_t estop_level = LOW;      /* the e-stop input's level at that edge */
+static volatile bool estop_tripped = false;     /* debounced press, latched by the ISR */
+static uint8_t sw_low_n[3], sw_high_n[3];       /* consecutive triggered control steps */
+static uint8_t sw_low_off[3] = {SWITCH_DEBOUNCE_SAMPLES, SWITCH_DEBOUNCE_SAMPLES,
+                                SWITCH_DEBOUNCE_SAMPLES}; /* consecutive released steps */
+static int32_t sw_low_mark[3];                  /* step count at a lower switch's contact */
+static bool boot_fault = false;                 /* CRC self-test failed: never move */
 
 static uint8_t state = BENCH_STATE_UNHOMED;
 static bool homed = false;
@@ -91,7 +100,9 @@ void setup() {
     digitalWrite(kDirPins[k], DIR_UP_LEVEL);
     memset(&axes[k], 0, sizeof(Axis));
   }
-  pinMode(PIN_ESTOP, INPUT_PULLUP);
+  pinMode(PIN_ESTOP, INPUT_PULLUP); /* clears the pin's interrupt (pio.c PIO_SetInput): first */
+  estop_level = (uint8_t)digitalRead(PIN_ESTOP); /* pressed at power-on: trips once debounced */
+  attachInterrupt(digitalPinToInterrupt(PIN_ESTOP), estopEdge, CHANGE);
   pinMode(PIN_DRIVER_ENABLE, OUTPUT);
   digitalWrite(PIN_DRIVER_ENABLE, HIGH); /* off until HOME */
   pinMode(PIN_STATUS_LED, OUTPUT);
@@ -99,8 +110,9 @@ void setup() {
   imuBegin(millis());
   /* CRC self-test against the spec's check value. */
   if (bench_crc16((const uint8_t *)BENCH_CRC_CHECK_INPUT, 9) != BENCH_CRC_CHECK_VALUE) {
-    faults |= BENCH_FAULT_ESTOP;
+    faults |= BENCH_FAULT_ESTOP; /* reported as an e-stop: this board must not move */
     state = BENCH_STATE_FAULT;
+    boot_fault = true;
   }
   startStepTimer();
   last_control_us = micros();

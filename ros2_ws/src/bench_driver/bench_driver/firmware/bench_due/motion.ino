@@ -10,7 +10,7 @@ static const float kTicksPerS = (float)STEP_ISR_HZ;
 static const uint32_t kBrakeQ = /* rate decrement per tick braking at a_estop */
     (uint32_t)(BENCH_A_ESTOP_M_S2 * STEPS_PER_M / (kTicksPerS * kTicksPerS) * 4294967296.0f);
 
-/* Rate of axis k this tick: the request, or braking at a_estop while the loop is stalled. */
+/* Rate of axis k this tick: the request, or braking at a_estop (loop stalled, e-stop). */
 static uint32_t tickRate(uint8_t k, bool stalled) {
   if (!stalled) return step_rate_now[k] = step_rate_q[k];
   uint32_t r = step_rate_now[k];
@@ -29,10 +29,29 @@ static bool dirSetup(uint8_t k, bool stalled) {
   return dir_wait[k] > 0;
 }
 
+/* The e-stop input's edge interrupt (attachInterrupt CHANGE, WInterrupts.c PIOD_Handler): its
+ * level and when it changed; the step ISR decides when a press has held long enough. */
+void estopEdge() {
+  estop_level = (uint8_t)digitalRead(PIN_ESTOP);
+  estop_edge_tick = isr_ticks;
+}
+
+/* True once the e-stop input has read pressed for the debounce time (ISR context). */
+static bool estopHeld() {
+  return estop_level == SWITCH_TRIGGERED && isr_ticks - estop_edge_tick >= ESTOP_DEBOUNCE_TICKS;
+}
+
+/* True once the e-stop input has read released for the debounce time (ISR context). */
+static bool estopReleasedHeld() {
+  return estop_level != SWITCH_TRIGGERED && isr_ticks - estop_edge_tick >= ESTOP_DEBOUNCE_TICKS;
+}
+
 void stepTick() {
+  ++isr_ticks;
   if (control_ticks_ago < CONTROL_STALL_TICKS) ++control_ticks_ago;
   else control_stalled = true;
-  bool stalled = control_stalled;
+  if (!estop_tripped && estopHeld()) estop_tripped = true; /* in the ISR: a hung loop too */
+  bool stalled = control_stalled || estop_tripped;         /* brake at a_estop */
   for (uint8_t k = 0; k < 3; ++k) {
     if (step_high[k]) {
       digitalWrite(kStepPins[k], LOW);
@@ -109,14 +128,22 @@ static void integrate(Axis &a, float v_des, float acc, float dt) {
   a.vel = v_new;
 }
 
+/* The fastest speed toward the soft limit from pos that a_max still stops at the limit. */
+static float limitSpeed(float room) { return sqrtf(2.0f * BENCH_A_MAX_M_S2 * fmaxf(room, 0.0f)); }
+
 static void trackAxis(Axis &a, float target, float v_ff, float dt) {
+  /* A target beyond the soft limit is clamped and its feedforward dropped, and the speed toward
+   * the limit is capped by the stopping speed: the feedforward alone once carried the axis
+   * v^2 / (2 a_max) = 3.6 mm past the limit at 0.12 m/s (SOFT_LIMIT at limit + 2 mm). */
+  if (target > BENCH_STROKE_LIMIT_M || target < -BENCH_STROKE_LIMIT_M) v_ff = 0.0f;
   target = clampf(target, -BENCH_STROKE_LIMIT_M, BENCH_STROKE_LIMIT_M);
   float e = target - a.pos;
   float mag = fminf(BENCH_KP_PER_S * fabsf(e), sqrtf(2.0f * BENCH_A_MAX_M_S2 * fabsf(e)));
   float v_fb = copysignf(mag, e);
-  float v_des = clampf(clampf(v_ff, -BENCH_V_MAX_M_S, BENCH_V_MAX_M_S) + v_fb,
-                       -BENCH_V_MAX_M_S, BENCH_V_MAX_M_S);
-  integrate(a, v_des, BENCH_A_MAX_M_S2, dt);
+  float v_des = clampf(v_ff, -BENCH_V_MAX_M_S, BENCH_V_MAX_M_S) + v_fb;
+  float v_up = fminf(BENCH_V_MAX_M_S, limitSpeed(BENCH_STROKE_LIMIT_M - a.pos));
+  float v_down = fminf(BENCH_V_MAX_M_S, limitSpeed(BENCH_STROKE_LIMIT_M + a.pos));
+  integrate(a, clampf(v_des, -v_down, v_up), BENCH_A_MAX_M_S2, dt);
 }
 
 /* Decelerate to rest; true once stopped. */

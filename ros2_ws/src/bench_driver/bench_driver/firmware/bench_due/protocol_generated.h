@@ -27,6 +27,8 @@
 #define BENCH_TELEMETRY_PERIOD_MS 10u
 #define BENCH_HOMING_TIMEOUT_MS 30000u
 #define BENCH_CONTROL_STALL_MS 5u
+#define BENCH_ESTOP_DEBOUNCE_MS 2u
+#define BENCH_SWITCH_DEBOUNCE_MS 2u
 #define BENCH_WATCHDOG_MS 100u
 
 /* ---- rig travel [m] from mid travel (spec `travel`) ---- */
@@ -84,6 +86,7 @@
 #define BENCH_STATUS_IMU_OK 0x0020u
 #define BENCH_STATUS_SETPOINT_CLAMPED 0x0040u
 #define BENCH_STATUS_PROFILE_SET 0x0080u
+#define BENCH_STATUS_ESTOP_PRESSED 0x0100u
 
 /* ---- bits fault ---- */
 #define BENCH_FAULT_COMM_TIMEOUT 0x0001u

@@ -4,8 +4,46 @@
 /* ------------------------------------------------------------------------------------------
  * Control step (1 kHz)
  * ---------------------------------------------------------------------------------------- */
-static bool lowSwitch(uint8_t k) { return digitalRead(kLowPins[k]) == SWITCH_TRIGGERED; }
-static bool highSwitch(uint8_t k) { return digitalRead(kHighPins[k]) == SWITCH_TRIGGERED; }
+/* Sample the limit switches once per control step: a switch counts as triggered after
+ * SWITCH_DEBOUNCE_SAMPLES consecutive triggered reads (bounce and EMI glitches shorter than
+ * BENCH_SWITCH_DEBOUNCE_MS are ignored); the step count at the first triggered read after a
+ * debounced release marks the contact (the bounce that follows does not move it). */
+static void sampleSwitches() {
+  for (uint8_t k = 0; k < 3; ++k) {
+    if (digitalRead(kLowPins[k]) != SWITCH_TRIGGERED) {
+      sw_low_n[k] = 0;
+      if (sw_low_off[k] < SWITCH_DEBOUNCE_SAMPLES) ++sw_low_off[k];
+    } else {
+      if (sw_low_off[k] >= SWITCH_DEBOUNCE_SAMPLES) { /* first contact after a release */
+        noInterrupts();
+        sw_low_mark[k] = step_count[k];
+        interrupts();
+      }
+      sw_low_off[k] = 0;
+      if (sw_low_n[k] < SWITCH_DEBOUNCE_SAMPLES) ++sw_low_n[k];
+    }
+    if (digitalRead(kHighPins[k]) != SWITCH_TRIGGERED) sw_high_n[k] = 0;
+    else if (sw_high_n[k] < SWITCH_DEBOUNCE_SAMPLES) ++sw_high_n[k];
+  }
+}
+static bool lowSwitch(uint8_t k) { return sw_low_n[k] >= SWITCH_DEBOUNCE_SAMPLES; }
+static bool highSwitch(uint8_t k) { return sw_high_n[k] >= SWITCH_DEBOUNCE_SAMPLES; }
+
+/* True while the e-stop input reads pressed, debounced (loop context). */
+static bool estopPressed() {
+  noInterrupts();
+  bool held = estopHeld();
+  interrupts();
+  return held;
+}
+
+/* True while the e-stop input reads released, debounced (loop context). */
+static bool estopReleased() {
+  noInterrupts();
+  bool held = estopReleasedHeld();
+  interrupts();
+  return held;
+}
 
 /* Stop every axis where it is and latch a homing fault (plus ``extra`` fault bits). */
 static void failHoming(uint16_t extra) {
@@ -49,9 +87,9 @@ static uint16_t homingPhase(uint8_t k, Axis &a, float dt) {
       integrate(a, -BENCH_HOMING_SLOW_M_S, BENCH_A_MAX_M_S2, dt);
       if (lowSwitch(k)) {
         noInterrupts();
-        step_count[k] = 0; /* switch = zero; mid travel is HOME_OFFSET_M above */
+        step_count[k] -= sw_low_mark[k]; /* the contact = zero; mid travel HOME_OFFSET_M above */
         interrupts();
-        a.pos = -HOME_OFFSET_M;
+        a.pos = measuredStroke(k);
         a.vel = 0.0f;
         a.homing = HP_TO_MID;
       } else if (a.homing_mark - measuredStroke(k) > HOME_BACKOFF_M) {
@@ -107,19 +145,27 @@ static void handleControlStall() {
   control_stalled = false;
 }
 
+/* The e-stop tripped (the step ISR brakes every axis at a_estop, whatever the loop does):
+ * latch ESTOP, plan from rest, and take the measured strokes once the steppers rest.  The
+ * drivers stay enabled, holding: the ball screws are not self-locking, a disabled driver would
+ * let the platform sink under the robot.  HOME clears it once the button is released. */
+static void handleEstop() {
+  if (state != BENCH_STATE_FAULT || !(faults & BENCH_FAULT_ESTOP)) latchFault(BENCH_FAULT_ESTOP);
+  for (uint8_t k = 0; k < 3; ++k) {
+    axes[k].vel = 0.0f;
+    setStepVelocity(k, 0.0f);
+    if (homed && stepsAtRest()) axes[k].pos = measuredStroke(k);
+  }
+}
+
 static void controlStep(float dt, uint32_t now_ms) {
   control_ticks_ago = 0; /* feeds the step ISR's stall guard */
-  if (control_stalled) handleControlStall();
-  if (digitalRead(PIN_ESTOP) == SWITCH_TRIGGERED) {
-    faults |= BENCH_FAULT_ESTOP;
-    state = BENCH_STATE_FAULT;
-    digitalWrite(PIN_DRIVER_ENABLE, HIGH); /* drivers off */
-    for (uint8_t k = 0; k < 3; ++k) {
-      axes[k].vel = 0.0f;
-      setStepVelocity(k, 0.0f);
-    }
+  sampleSwitches();
+  if (estop_tripped) {
+    handleEstop();
     return;
   }
+  if (control_stalled) handleControlStall();
   if (state == BENCH_STATE_HOMING) {
     homingStep(dt, now_ms);
     return;

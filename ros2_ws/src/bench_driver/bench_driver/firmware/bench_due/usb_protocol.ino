@@ -38,6 +38,7 @@ static uint16_t statusBits(uint32_t now_ms) {
   if (imu_ok) b |= BENCH_STATUS_IMU_OK;
   if (setpoint_clamped) b |= BENCH_STATUS_SETPOINT_CLAMPED;
   if (profile_set) b |= BENCH_STATUS_PROFILE_SET;
+  if (estopPressed()) b |= BENCH_STATUS_ESTOP_PRESSED;
   return b;
 }
 
@@ -131,10 +132,11 @@ static void handleHome(uint8_t seq, uint32_t now_ms) {
     sendNack(BENCH_MSG_HOME, seq, BENCH_ERROR_BUSY);
     return;
   }
-  if (faults & BENCH_FAULT_ESTOP) {
-    sendNack(BENCH_MSG_HOME, seq, BENCH_ERROR_FAULT_LATCHED);
+  if (boot_fault || (estop_tripped && !(estopReleased() && stepsAtRest()))) {
+    sendNack(BENCH_MSG_HOME, seq, BENCH_ERROR_FAULT_LATCHED); /* e-stop still pressed */
     return;
   }
+  estop_tripped = false; /* released: HOME is the reset */
   faults = 0;
   homed = false;
   state = BENCH_STATE_HOMING;
