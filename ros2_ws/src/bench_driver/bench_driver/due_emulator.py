@@ -14,7 +14,9 @@ measured strokes / velocities / platform IMU out; :mod:`bench_driver.due_sample`
 Fault injection: :meth:`inject_garbage`, :meth:`inject_truncated`, :meth:`inject_bad_crc`,
 :meth:`disappear` (the cable pulled: the pty and its port go), :meth:`reappear` (plugged
 back), :meth:`stall_usb_in` / :meth:`resume_usb_in` (the host stops / resumes taking IN
-packets, the port staying open), :meth:`break_lower_switch_wire` / :meth:`trigger_upper_switch`.
+packets, the port staying open), :meth:`break_lower_switch_wire` / :meth:`trigger_upper_switch`
+/ :meth:`glitch_switch` (limit switches), :meth:`press_estop` / :meth:`release_estop` /
+:meth:`glitch_estop` (the hardware e-stop), with contact bounce (:mod:`bench_driver.due_pins`).
 
 A pulled cable or a host that takes no IN packets hangs the firmware loop in a USB write
 (ArduinoCore-sam ``UDD_Send``, see :mod:`bench_driver.due_usb`): then only the step ISR runs
@@ -39,6 +41,7 @@ from typing import Any, cast
 
 from bench_driver import protocol as proto
 from bench_driver.due_firmware import DueFirmware, FirmwareSettings, watchdog_period_s
+from bench_driver.due_pins import TRIGGERED
 from bench_driver.due_sample import BenchSample, KinematicBench, MeasureFn, Vec3
 from bench_driver.due_usb import EPX_SIZE, IN_BANKS, UsbCdcPort
 from bench_driver.motion import AxisLimits
@@ -115,6 +118,7 @@ class DueEmulator:
     lower_broken = _PartAttribute("firmware")
     upper_triggered = _PartAttribute("firmware")
     stall_stop_s = _PartAttribute("firmware")
+    estop_tripped = _PartAttribute("firmware")
     rx_bad_frames = _PartAttribute("firmware")
     port = _PartAttribute("usb")
     connection = _PartAttribute("usb")
@@ -242,11 +246,34 @@ class DueEmulator:
 
     def break_lower_switch_wire(self, axis: int) -> None:
         """Axis ``axis``'s normally-closed lower switch reads triggered from now on."""
-        self._command("switch", ("lower", axis))
+        self._pin("lower", axis, TRIGGERED)
 
-    def trigger_upper_switch(self, axis: int) -> None:
-        """Axis ``axis``'s upper switch reads triggered from now on (stuck or miswired)."""
-        self._command("switch", ("upper", axis))
+    def trigger_upper_switch(self, axis: int, bounce_s: float = 0.0) -> None:
+        """Axis ``axis``'s upper switch reads triggered from now on (stuck or miswired),
+        its contact chattering for ``bounce_s`` first."""
+        self._pin("upper", axis, TRIGGERED, bounce_s=bounce_s)
+
+    def glitch_switch(self, which: str, axis: int, width_s: float) -> None:
+        """A ``width_s`` pulse (EMI) on axis ``axis``'s ``"lower"`` / ``"upper"`` switch."""
+        self._pin(which, axis, TRIGGERED, glitch_s=width_s)
+
+    def press_estop(self, bounce_s: float = 0.0) -> None:
+        """Press the e-stop button (its NC contact opens), chattering for ``bounce_s``."""
+        self._pin("estop", 0, TRIGGERED, bounce_s=bounce_s)
+
+    def release_estop(self, bounce_s: float = 0.0) -> None:
+        """Release the e-stop button."""
+        self._pin("estop", 0, 1 - TRIGGERED, bounce_s=bounce_s)
+
+    def glitch_estop(self, width_s: float) -> None:
+        """A ``width_s`` pulse (EMI) on the e-stop input."""
+        self._pin("estop", 0, TRIGGERED, glitch_s=width_s)
+
+    def _pin(
+        self, which: str, axis: int, level: int, bounce_s: float = 0.0, glitch_s: float = 0.0
+    ) -> None:
+        self.firmware.inputs.pin(which, axis)  # a bad pin raises here, not in the thread
+        self._command("pin", (which, axis, level, bounce_s, glitch_s))
 
     def stepper_velocities(self) -> Vec3:
         """Velocities [m/s] the steppers move at now (the step ISR's rates)."""
@@ -311,10 +338,13 @@ class DueEmulator:
             self.usb.unblock()
         elif kind in ("stall_in", "resume_in"):
             self.usb.set_host_takes_in(kind == "resume_in")
-        elif kind == "switch":
-            which, axis = cast(tuple[str, int], arg)
-            fw = self.firmware
-            (fw.lower_broken if which == "lower" else fw.upper_triggered).add(axis)
+        elif kind == "pin":
+            which, axis, level, bounce_s, glitch_s = cast(tuple[str, int, int, float, float], arg)
+            pin = self.firmware.inputs.pin(which, axis)
+            if glitch_s > 0.0:
+                pin.pulse(time.monotonic(), level, glitch_s)
+            else:
+                pin.change(time.monotonic(), level, bounce_s)
 
     def _write(self, data: bytes) -> None:
         """The firmware's SerialUSB.write; a write that starts a hang starts its record."""

@@ -8,7 +8,14 @@ Homing and limit switches follow ``bench_due.ino`` (``homingStep``, ``controlSte
 emulated homing takes ``homing_time_s``; a lower switch that does not release after the
 back-off (broken NC wire) or a triggered upper switch fails it (HOMING_FAILED +
 LIMIT_SWITCH) when the firmware's back-off / first seek would have; while homed a switch hit
-in its direction, or a stroke beyond the soft limit + margin, latches a fault.
+in its direction, or a stroke beyond the soft limit + margin, latches a fault.  The switches
+and the e-stop are pins with bounce and glitches (:mod:`bench_driver.due_pins`), read through
+the sketch's debouncing.
+
+The hardware e-stop (``handleEstop``): once its input has read pressed for the debounce time
+the step ISR brakes every axis at ``a_estop`` (in a hung loop too), ESTOP latches (FAULT) and
+the telemetry's ESTOP_PRESSED status bit follows the button; HOME is refused until it is
+released (and the steppers rest), and clears it.
 
 While the loop spins in a hung USB write (:mod:`bench_driver.due_usb`) the firmware loop
 stops (no commands read, no telemetry, no control step); the step ISR keeps the last rates
@@ -25,6 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from bench_driver import protocol as proto
+from bench_driver.due_pins import DueInputs
 from bench_driver.due_sample import REST_SAMPLE, BenchSample, MeasureFn
 from bench_driver.motion import AxisLimits, AxisTracker, SetpointFollower
 from bench_driver.profiles import MODES, STROKE_LIMIT_M
@@ -56,8 +64,7 @@ class DueFirmware:
     def __init__(self, measure: MeasureFn, settings: FirmwareSettings, homed: bool = False) -> None:
         self.measure = measure
         self.settings = settings
-        self.lower_broken: set[int] = set()  #: axes whose lower switch reads triggered
-        self.upper_triggered: set[int] = set()  #: axes whose upper switch reads triggered
+        self.inputs = DueInputs()  #: limit switches and e-stop (pins, debounced)
         self.stall_stop_s: float | None = None  #: last hang: seconds until the steppers rested
         self.axes = [AxisTracker(settings.limits) for _ in range(3)]
         self._handlers: dict[str, Callable[[proto.Message, float], bytes | None]] = {
@@ -78,6 +85,8 @@ class DueFirmware:
             ax.vel = ax.acc = 0.0
         self.followers = [SetpointFollower() for _ in range(3)]
         self._stall_latched = False
+        self.estop_tripped = False  #: the ISR brakes: HOME after the release clears it
+        self.inputs.power_on()
         self.state = proto.STATE["IDLE"] if homed else proto.STATE["UNHOMED"]
         self.homed = homed
         self.faults = 0
@@ -93,8 +102,18 @@ class DueFirmware:
         self._homing_until = 0.0
         self._homing_check = 0.0
         self._last_feed = 0.0
-        self._last_rx = 0.0
+        self.last_rx = 0.0
         self.sample: BenchSample = REST_SAMPLE
+
+    @property
+    def lower_broken(self) -> set[int]:
+        """Axes whose lower switch read triggered (debounced) at the last control step."""
+        return {k for k, on in enumerate(self.inputs.low_now) if on}
+
+    @property
+    def upper_triggered(self) -> set[int]:
+        """Axes whose upper switch read triggered (debounced) at the last control step."""
+        return {k for k, on in enumerate(self.inputs.high_now) if on}
 
     @property
     def rx_bad_frames(self) -> int:
@@ -104,7 +123,7 @@ class DueFirmware:
     # ------------------------------------------------------------------ commands
     def on_frame(self, fr: proto.Frame, now: float) -> tuple[proto.Message | None, bytes | None]:
         """One received frame: the message it holds (None: an unknown id) and the reply."""
-        self._last_rx = now
+        self.last_rx = now
         msg = proto.decode_frame(fr)
         if msg is None:
             self._unknown += 1
@@ -187,6 +206,10 @@ class DueFirmware:
         S = proto.STATE
         if self.state in (S["RUNNING"], S["STOPPING"]):
             return self._nack(proto.MSG[msg.name], msg.seq, "BUSY")
+        at_rest = all(ax.vel == 0.0 for ax in self.axes)
+        if self.estop_tripped and not (self.inputs.estop.released(now) and at_rest):
+            return self._nack(proto.MSG[msg.name], msg.seq, "FAULT_LATCHED")
+        self.estop_tripped = False  # released: HOME is the reset
         self.state, self.homed, self.faults = S["HOMING"], False, 0
         self._homing_until = now + self.settings.homing_time_s
         # The firmware's back-off (or first seek) takes HOME_BACKOFF_M at the fast speed.
@@ -222,8 +245,9 @@ class DueFirmware:
         when the watchdog fires (the caller resets the board)."""
         stalled = t - blocked_since > self.settings.control_stall_s
         self._stall_latched = self._stall_latched or stalled
+        self._check_estop(t)
         for ax in self.axes:
-            if self._stall_latched:
+            if self._stall_latched or self.estop_tripped:
                 ax.stop(dt, emergency=True)  # stall guard: brake at a_estop
             else:
                 ax.coast(dt)  # the last step rate
@@ -235,6 +259,13 @@ class DueFirmware:
     def control_step(self, t: float, dt: float) -> None:
         """The firmware's control step (bench_due.ino controlStep)."""
         S = proto.STATE
+        self.inputs.sample(t)
+        if self._check_estop(t):
+            if self.state != S["FAULT"] or not self.faults & proto.FAULT["ESTOP"]:
+                self._latch(proto.FAULT["ESTOP"])
+            for ax in self.axes:
+                ax.stop(dt, emergency=True)  # the step ISR brakes
+            return
         if self._stall_latched:
             self._latch(proto.FAULT["CONTROL_STALL"])
             self._stall_latched = not all([ax.stop(dt, emergency=True) for ax in self.axes])
@@ -263,6 +294,12 @@ class DueFirmware:
         else:
             for ax in self.axes:
                 ax.stop(dt, emergency=self.state == S["FAULT"])
+
+    def _check_estop(self, t: float) -> bool:
+        """The step ISR's e-stop test (``estopHeld``): True once tripped (latched)."""
+        self.inputs.service(t)
+        self.estop_tripped = self.estop_tripped or self.inputs.estop.held(t)
+        return self.estop_tripped
 
     def _homing(self, t: float) -> None:
         """Timed homing with the firmware's switch checks (homingStep)."""
@@ -296,25 +333,6 @@ class DueFirmware:
             fo.reset()
 
     # ------------------------------------------------------------------ telemetry
-    def _status_bits(self, now: float) -> int:
-        S, B = proto.STATE, proto.STATUS
-        bits = B["IMU_OK"]
-        if self.homed:
-            bits |= B["HOMED"]
-        if self.state == S["HOMING"]:
-            bits |= B["HOMING"]
-        if self.state == S["RUNNING"]:
-            bits |= B["RUNNING"]
-        if self.state == S["STOPPING"]:
-            bits |= B["STOPPING"]
-        if now - self._last_rx < self.settings.comm_timeout_s:
-            bits |= B["COMM_OK"]
-        if self.clamped:
-            bits |= B["SETPOINT_CLAMPED"]
-        if self.profile_set:
-            bits |= B["PROFILE_SET"]
-        return bits
-
     def telemetry_frame(self, now: float) -> bytes:
         """The TELEMETRY frame at ``now`` (clears the clamped flag, as the firmware does)."""
         s = self.sample
@@ -325,10 +343,33 @@ class DueFirmware:
             "accel_raw": proto.accel_to_raw(s.accel_m_s2),
             "gyro_raw": proto.gyro_to_raw(s.gyro_rad_s),
             "state": self.state,
-            "status": self._status_bits(now),
+            "status": status_bits(self, now),
             "faults": self.faults,
             "rx_bad_frames": min(self.rx_bad_frames, 0xFFFF),
             "last_setpoint_seq": self.last_setpoint_seq,
         }
         self.clamped = False
         return proto.encode("TELEMETRY", self._next_seq(), fields)
+
+
+def status_bits(fw: DueFirmware, now: float) -> int:
+    """TELEMETRY's status bits of the emulated firmware at ``now`` (bench_due.ino statusBits)."""
+    S, B = proto.STATE, proto.STATUS
+    bits = B["IMU_OK"]
+    if fw.homed:
+        bits |= B["HOMED"]
+    if fw.state == S["HOMING"]:
+        bits |= B["HOMING"]
+    if fw.state == S["RUNNING"]:
+        bits |= B["RUNNING"]
+    if fw.state == S["STOPPING"]:
+        bits |= B["STOPPING"]
+    if now - fw.last_rx < fw.settings.comm_timeout_s:
+        bits |= B["COMM_OK"]
+    if fw.clamped:
+        bits |= B["SETPOINT_CLAMPED"]
+    if fw.profile_set:
+        bits |= B["PROFILE_SET"]
+    if fw.inputs.estop.held(now):
+        bits |= B["ESTOP_PRESSED"]
+    return bits

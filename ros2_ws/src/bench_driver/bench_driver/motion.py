@@ -43,13 +43,20 @@ class AxisTracker:
         self.acc = 0.0
 
     def track(self, target: float, v_ff: float, dt: float) -> None:
-        """Move one step of ``dt`` toward ``target`` (soft-limited) with feedforward ``v_ff``."""
+        """Move one step of ``dt`` toward ``target`` (soft-limited) with feedforward ``v_ff``:
+        a clamped target drops its feedforward, and the speed toward a soft limit is capped by
+        the speed ``a_max`` stops at it (else the feedforward overshoots into SOFT_LIMIT)."""
         lim = self.limits
+        if abs(target) > lim.stroke_limit:  # clamped: no feedforward past the limit
+            v_ff = 0.0
         target = _clamp(target, -lim.stroke_limit, lim.stroke_limit)
         e = target - self.pos
         v_fb = math.copysign(min(KP_PER_S * abs(e), math.sqrt(2.0 * lim.a_max * abs(e))), e)
-        v_des = _clamp(_clamp(v_ff, -lim.v_max, lim.v_max) + v_fb, -lim.v_max, lim.v_max)
-        self._integrate(v_des, lim.a_max, dt)
+        v_des = _clamp(v_ff, -lim.v_max, lim.v_max) + v_fb
+        # Toward a soft limit no faster than a_max can stop at it (bench_due.ino limitSpeed).
+        v_up = min(lim.v_max, math.sqrt(2.0 * lim.a_max * max(lim.stroke_limit - self.pos, 0.0)))
+        v_down = min(lim.v_max, math.sqrt(2.0 * lim.a_max * max(lim.stroke_limit + self.pos, 0.0)))
+        self._integrate(_clamp(v_des, -v_down, v_up), lim.a_max, dt)
 
     def stop(self, dt: float, emergency: bool = False) -> bool:
         """Decelerate toward rest; True once stopped."""

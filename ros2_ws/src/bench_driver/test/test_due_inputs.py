@@ -1,0 +1,117 @@
+"""The emulated Due's inputs and motion law (issue 31 round 2): contact bounce and glitches on
+the limit switches and the e-stop, read through the sketch's debouncing; the hardware e-stop
+in the emulated firmware; the feedforward of a target clamped at the soft limit."""
+
+from __future__ import annotations
+
+import pytest
+
+from bench_driver import protocol as proto
+from bench_driver.due_firmware import DueFirmware, FirmwareSettings
+from bench_driver.due_pins import HIGH, LOW, RISING, EstopDebounce, InputPin
+from bench_driver.due_sample import KinematicBench
+from bench_driver.motion import AxisTracker
+from bench_driver.profiles import STROKE_LIMIT_M
+
+S, F, ST = proto.STATUS, proto.FAULT, proto.STATE
+DEBOUNCE_S = proto.TIMING["estop_debounce_ms"] * 1e-3
+DT = 0.001
+
+
+def test_a_bouncing_press_trips_after_its_last_edge_and_a_glitch_never() -> None:
+    pin = InputPin(LOW)
+    edges: list[tuple[float, int]] = []
+    deb = EstopDebounce(pin)
+    pin.attach_interrupt(lambda t, lv: (edges.append((t, lv)), deb._edge(t, lv)))
+    pin.change(1.0, HIGH, bounce_s=0.003)
+    pin.service(1.0025)
+    assert pin.digital_read() == LOW  # mid-bounce: the old level again
+    pin.service(1.003)
+    assert len(edges) == 7 and edges[-1] == (1.003, HIGH)  # CHANGE: every edge
+    assert not deb.held(1.003 + DEBOUNCE_S / 2) and deb.held(1.003 + DEBOUNCE_S)
+    pin.pulse(2.0, LOW, 0.0015)  # a short release glitch, then pressed again
+    pin.service(2.01)
+    assert not deb.released(2.01)
+    rising: list[float] = []
+    pin.attach_interrupt(lambda t, lv: rising.append(t), RISING)
+    pin.pulse(3.0, LOW, 0.001)
+    pin.service(3.01)
+    assert rising == [3.001]
+    with pytest.raises(ValueError, match="bounce_s"):
+        pin.change(4.0, LOW, bounce_s=-1.0)
+
+
+def _running_firmware() -> tuple[DueFirmware, float]:
+    fw = DueFirmware(KinematicBench(), FirmwareSettings(), homed=True)
+    dec = proto.StreamDecoder()
+    t = 10.0
+    for fr in dec.feed(proto.encode("START", 1), t):
+        fw.on_frame(fr, t)
+    assert fw.state == ST["RUNNING"]
+    return fw, t
+
+
+def _follow(fw: DueFirmware, t: float, seconds: float, v: float) -> float:
+    """Setpoints moving axis 0 at ``v`` [m/s] for ``seconds``, 1 kHz control steps."""
+    dec = proto.StreamDecoder()
+    for i in range(round(seconds / DT)):
+        t += DT
+        if i % 10 == 0:
+            stroke = (fw.axes[0].pos + v * 0.02, 0.0, 0.0)
+            fields = {"host_time_us": int(t * 1e6), "stroke_m": stroke}
+            for fr in dec.feed(proto.encode("SETPOINT", i & 0xFF, fields), t):
+                fw.on_frame(fr, t)
+        fw.control_step(t, DT)
+    return t
+
+
+def test_a_switch_glitch_is_ignored_and_a_held_switch_faults() -> None:
+    fw, t = _running_firmware()
+    t = _follow(fw, t, 0.2, 0.05)
+    assert fw.axes[0].vel > 0.0
+    fw.inputs.pin("upper", 0).pulse(t, HIGH, 0.0015)  # EMI on the upper switch, moving up
+    t = _follow(fw, t, 0.05, 0.05)
+    assert fw.state == ST["RUNNING"] and fw.faults == 0
+    fw.inputs.pin("upper", 0).change(t, HIGH, bounce_s=0.003)
+    _follow(fw, t, 0.05, 0.05)
+    assert fw.state == ST["FAULT"] and fw.faults & F["LIMIT_SWITCH"]
+
+
+def test_the_estop_brakes_latches_and_home_waits_for_the_release() -> None:
+    fw, t = _running_firmware()
+    t = _follow(fw, t, 0.3, 0.12)
+    v0 = fw.axes[0].vel
+    fw.inputs.pin("estop", 0).change(t, HIGH, bounce_s=0.003)
+    t_press = t
+    while fw.axes[0].vel > 0.0:
+        t = _follow(fw, t, DT, 0.12)
+    stop_s = t - t_press
+    a_estop = proto.LIMITS["a_estop_m_s2"]
+    assert stop_s == pytest.approx(0.003 + DEBOUNCE_S + v0 / a_estop, abs=0.003)
+    assert fw.state == ST["FAULT"] and fw.faults & F["ESTOP"]
+    assert proto.decode_all(fw.telemetry_frame(t))[0].fields["status"] & S["ESTOP_PRESSED"]
+    dec = proto.StreamDecoder()
+
+    def home(seq: int) -> list[proto.Message]:
+        (frame,) = dec.feed(proto.encode("HOME", seq), t)
+        return proto.decode_all(fw.on_frame(frame, t)[1] or b"")
+
+    assert home(2)[0].name == "NACK"
+    fw.inputs.pin("estop", 0).change(t, LOW, bounce_s=0.003)
+    t += 0.01
+    fw.control_step(t, DT)
+    assert home(3)[0].name == "ACK" and fw.state == ST["HOMING"] and not fw.estop_tripped
+
+
+def test_a_target_clamped_at_the_soft_limit_stops_there() -> None:
+    """Setpoints ramping past the soft limit at 0.12 m/s (feedforward 0.12 m/s): the axis stops
+    at the limit, short of the SOFT_LIMIT fault at limit + margin."""
+    ax = AxisTracker()
+    peak = 0.0
+    for i in range(2000):
+        t = i * DT
+        target = min(0.12 * t, 0.12)
+        ax.track(target, 0.12 if target < 0.12 else 0.0, DT)
+        peak = max(peak, ax.pos)
+    assert peak == pytest.approx(STROKE_LIMIT_M, abs=2e-4)  # a step's overshoot (1 ms)
+    assert peak < STROKE_LIMIT_M + proto.TRAVEL["soft_limit_margin_m"] / 4
