@@ -16,12 +16,13 @@ the bench stays stopped until ``~/start``.
 
 Rig stop (``/rig/stop``, std_msgs/Bool, ``contract.STOP_TOPIC``, obeyed with or without the
 interlock): true sends STOP at once and refuses ``~/home`` and ``~/start`` until it reads
-false; the bench then stays stopped until ``~/start``.
+false; the bench then stays stopped until ``~/start``.  The Due's hardware e-stop (its ESTOP
+fault) is published on ``/rig/stop`` (true), so it reaches every rig node
+(:mod:`bench_driver.rig_guard`).
 """
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Sequence
@@ -34,26 +35,20 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 if TYPE_CHECKING:
     from bench_driver.due_emulator import DueEmulator
+    from bench_driver.interlock import Interlock
 
-from bench_driver import profiles
-from bench_driver import protocol as proto
-from bench_driver.interlock import Interlock
+from bench_driver import bench_messages, profiles
+from bench_driver.bench_messages import ImuVariances, quaternion_from_roll_pitch
 from bench_driver.link import BenchLink, Telemetry, check_baud
+from bench_driver.rig_guard import RigGuard
 from doggo_policy import contract
-from doggo_policy.ros_util import (
-    CONTROL_QOS,
-    ERROR,
-    LATCHED_QOS,
-    OK,
-    WARN,
-    diagnostic_status,
-    publish_diagnostics,
-)
+from doggo_policy.ros_util import CONTROL_QOS, publish_diagnostics
+
+__all__ = ["BenchNode", "SetpointGenerator", "main", "quaternion_from_roll_pitch", "smoothstep"]
 
 #: The Due's udev name (docker/udev/99-doggo.rules): the ODrives are ``/dev/ttyACM*`` too, so
 #: a ``ttyACM`` number can name an ODrive after a re-plug.
@@ -92,13 +87,6 @@ READ_ONLY = (
     "gyro_stddev_rad_s",
     "accel_stddev_m_s2",
 )
-
-
-def quaternion_from_roll_pitch(roll: float, pitch: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of R = Ry(pitch) Rx(roll), the convention of profiles.platform_pose."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    return (cp * sr, sp * cr, -sp * sr, cp * cr)
 
 
 def smoothstep(x: float) -> float:
@@ -155,9 +143,11 @@ class BenchNode(Node):
             super().destroy_node()  # nothing was opened; main() reports the reason
             raise
         gp = self.get_parameter
-        self._var_orient = float(gp("orientation_stddev_rad").value) ** 2
-        self._var_gyro = float(gp("gyro_stddev_rad_s").value) ** 2
-        self._var_accel = float(gp("accel_stddev_m_s2").value) ** 2
+        self._var = ImuVariances(
+            float(gp("orientation_stddev_rad").value) ** 2,
+            float(gp("gyro_stddev_rad_s").value) ** 2,
+            float(gp("accel_stddev_m_s2").value) ** 2,
+        )
         self.gen = SetpointGenerator(self.cfg, float(gp("fade_s").value))
         self._lock = threading.Lock()
         self._profile_t0: float | None = None
@@ -173,9 +163,13 @@ class BenchNode(Node):
         self.pub_imu = self.create_publisher(Imu, contract.topic("bench_imu"), CONTROL_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
         self.link = self._make_link(port, baud)
-        self._setup_interlock()
-        self.rig_stopped = False
-        self.create_subscription(Bool, contract.STOP_TOPIC, self._on_rig_stop, CONTROL_QOS)
+        self.guard = RigGuard(
+            self,
+            self.link,
+            [str(t) for t in gp("interlock_topics").value] if gp("interlock").value else None,
+            float(gp("interlock_timeout_s").value),
+            float(gp("interlock_grace_s").value),
+        )
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_service(Trigger, "~/home", self._srv("HOME"))
         self.create_service(Trigger, "~/stop", self._srv("STOP"))
@@ -261,77 +255,24 @@ class BenchNode(Node):
         link.want_running = bool(gp("auto_start").value)
         return link
 
-    # ------------------------------------------------------------------ interlock
-    def _setup_interlock(self) -> None:
-        """Subscribe the ready topics; ``auto_start`` waits for them (not yet wanted)."""
-        gp = self.get_parameter
-        self.interlock: Interlock | None = None
-        self._start_pending = False
-        self._blocked_since: float | None = None
-        if not bool(gp("interlock").value):
-            return
-        topics = [str(t) for t in gp("interlock_topics").value]
-        self.interlock = Interlock(topics, float(gp("interlock_timeout_s").value))
-        for topic in topics:
-            self.create_subscription(
-                Bool,
-                topic,
-                lambda m, t=topic: self._on_ready(t, m),  # type: ignore[misc]  # t: per-topic binding
-                LATCHED_QOS,
-            )
-        self._start_pending, self.link.want_running = self.link.want_running, False
-        self.create_timer(0.05, self._check_interlock)
-        self.get_logger().info(f"interlock: the bench moves only while {topics} are true")
+    # ------------------------------------------------------------------ guard
+    @property
+    def interlock(self) -> Interlock | None:
+        """The ready topics' interlock (None: ``interlock:=false``)."""
+        return self.guard.interlock
 
-    def _on_ready(self, topic: str, msg: Bool) -> None:
-        assert self.interlock is not None
-        self.interlock.update(topic, msg.data, time.monotonic())
+    @property
+    def rig_stopped(self) -> bool:
+        """``/rig/stop`` (or the Due's e-stop) holds the bench."""
+        return self.guard.rig_stopped
 
     def interlock_reasons(self) -> list[str]:
         """What keeps the bench from moving (empty: free to move)."""
-        why = [f"{contract.STOP_TOPIC}: true"] if self.rig_stopped else []
-        if self.interlock is not None:
-            why += self.interlock.not_ready(time.monotonic())
-        return why
-
-    def _on_rig_stop(self, msg: Bool) -> None:
-        """The rig's stop: STOP now, nothing starts until released and ``~/start``."""
-        if msg.data and not self.rig_stopped:
-            self.get_logger().error(f"{contract.STOP_TOPIC}: STOP, bench stopped")
-            self._start_pending = False
-            self.link.want_running = False
-            threading.Thread(target=self.link.command, args=("STOP",), daemon=True).start()
-        elif not msg.data and self.rig_stopped:
-            self.get_logger().info(f"{contract.STOP_TOPIC} released: ~/start restarts the bench")
-        self.rig_stopped = bool(msg.data)
+        return self.guard.reasons()
 
     def request_start(self) -> None:
         """What ``auto_start`` does: start as soon as the interlock allows it."""
-        if self.interlock is None:
-            self.link.want_running = True
-        else:
-            self._start_pending = True
-
-    def _check_interlock(self) -> None:
-        why, now = self.interlock_reasons(), time.monotonic()
-        if not why:
-            self._blocked_since = None
-            if self._start_pending:
-                self._start_pending = False
-                self.link.want_running = True
-                self.get_logger().info("interlock: every rig node ready, starting the bench")
-            return
-        if self._blocked_since is None:
-            self._blocked_since = now
-        if self._start_pending:
-            self.get_logger().info(
-                f"interlock: waiting for {'; '.join(why)}", throttle_duration_sec=2.0
-            )
-        grace = float(self.get_parameter("interlock_grace_s").value)
-        if self.link.want_running and now - self._blocked_since >= grace:
-            self.get_logger().error(f"interlock: STOP, bench stopped ({'; '.join(why)})")
-            self.link.want_running = False
-            threading.Thread(target=self.link.command, args=("STOP",), daemon=True).start()
+        self.guard.request_start()
 
     def _on_link_event(self, message: str) -> None:
         # One call site per severity: rclpy refuses a call site whose severity changes.
@@ -406,36 +347,11 @@ class BenchNode(Node):
 
     # ------------------------------------------------------------------ telemetry
     def _on_telemetry(self, tel: Telemetry) -> None:
+        """The link thread's telemetry: the e-stop relay first, then the bench topics."""
+        self.guard.on_telemetry(tel)
         stamp = self.get_clock().now().to_msg()
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = list(contract.BENCH_ACTUATOR_NAMES)
-        js.position = [float(v) for v in tel.position_m]
-        js.velocity = [float(v) for v in tel.velocity_m_s]
-        self.pub_js.publish(js)
-
-        imu = Imu()
-        imu.header.stamp = stamp
-        imu.header.frame_id = contract.BENCH_IMU_FRAME_ID
-        homed = bool(tel.status & proto.STATUS["HOMED"])
-        if homed:
-            _z, roll, pitch = profiles.platform_pose(tel.position_m, self.geometry)
-            x, y, z, w = quaternion_from_roll_pitch(roll, pitch)
-            imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = x, y, z, w
-            so = self._var_orient
-            # Yaw is fixed by the hinges; report it with the same small variance.
-            imu.orientation_covariance = [so, 0.0, 0.0, 0.0, so, 0.0, 0.0, 0.0, so]
-        else:
-            imu.orientation.w = 1.0
-            imu.orientation_covariance = [-1.0] + [0.0] * 8  # REP-145: not provided
-        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = tel.gyro_rad_s
-        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (
-            tel.accel_m_s2
-        )
-        sg, sa = self._var_gyro, self._var_accel
-        imu.angular_velocity_covariance = [sg, 0.0, 0.0, 0.0, sg, 0.0, 0.0, 0.0, sg]
-        imu.linear_acceleration_covariance = [sa, 0.0, 0.0, 0.0, sa, 0.0, 0.0, 0.0, sa]
-        self.pub_imu.publish(imu)
+        self.pub_js.publish(bench_messages.joint_state(tel, stamp))
+        self.pub_imu.publish(bench_messages.bench_imu(tel, stamp, self.geometry, self._var))
 
     # ------------------------------------------------------------------ services
     def _srv(self, name: str):
@@ -452,54 +368,14 @@ class BenchNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
     def _on_diagnostics(self) -> None:
-        link, st, c = self.link, self.link.decoder.stats, self.link.counters
-        tel = link.telemetry
-        values: dict[str, object] = {
-            "link_state": link.state,
-            "port": link.port,
-            "baud": link.baud,
-            "firmware_version": ".".join(map(str, link.firmware_version or ())) or "unknown",
-            "protocol_version": proto.PROTOCOL_VERSION,
-            "due_state": tel.state_name if tel else "unknown",
-            "due_faults": ",".join(proto.flag_names(tel.faults, proto.FAULT)) if tel else "",
-            "due_rx_bad_frames": tel.rx_bad_frames if tel else "",
-            "telemetry_age_s": f"{time.monotonic() - tel.stamp:.3f}" if tel else "inf",
-            "frames_ok": st.frames,
-            "bad_crc": st.bad_crc,
-            "truncated": st.truncated,
-            "bad_length": st.bad_length,
-            "garbage_bytes": st.garbage_bytes,
-            "unknown_msgs": c.unknown_msgs,
-            "connects": c.connects,
-            "reconnects": c.reconnects,
-            "disconnects": c.disconnects,
-            "open_failures": c.open_failures,
-            "nacks": c.nacks,
-            "last_nack": c.last_nack,
-            "setpoints_sent": c.setpoints_sent,
-            "telemetry_stale_events": c.telemetry_stale,
-            "last_error": c.last_error,
+        why = self.interlock_reasons()
+        extra = {
             "disturbance": self.cfg.mode,
-            "interlock": "; ".join(self.interlock_reasons())
-            or ("ready" if self.interlock else "off"),
+            "interlock": "; ".join(why) or ("ready" if self.interlock else "off"),
             "rig_stop": self.rig_stopped,
+            "estop_relayed": self.guard.estop_relayed,
         }
-        if link.state != BenchLink.READY:
-            level, message = ERROR, f"link {link.state}"
-        elif link.telemetry_stale:
-            level, message = ERROR, "telemetry stale: setpoints stopped, STOP sent"
-        elif tel is not None and tel.faults:
-            level, message = (
-                WARN,
-                "Due faults: " + ",".join(proto.flag_names(tel.faults, proto.FAULT)),
-            )
-        elif tel is None or time.monotonic() - tel.stamp > 0.5:
-            level, message = WARN, "telemetry stale"
-        elif self.interlock_reasons():
-            level, message = WARN, f"interlock: {values['interlock']}"
-        else:
-            level, message = OK, f"Due {tel.state_name}"
-        status = diagnostic_status("bench_driver: Due link", level, message, values, link.port)
+        status = bench_messages.link_status(self.link, extra, why)
         publish_diagnostics(self, self.pub_diag, [status])
 
     def destroy_node(self) -> None:
