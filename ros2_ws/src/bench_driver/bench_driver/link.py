@@ -60,6 +60,23 @@ class Telemetry:
     def state_name(self) -> str:
         return proto.STATE_NAMES.get(self.state, f"UNKNOWN({self.state})")
 
+    @classmethod
+    def from_fields(cls, f: dict[str, Any], stamp: float) -> Telemetry:
+        """A decoded TELEMETRY payload received at ``stamp``, IMU in SI."""
+        return cls(
+            stamp=stamp,
+            due_time_us=f["due_time_us"],
+            position_m=f["position_m"],
+            velocity_m_s=f["velocity_m_s"],
+            accel_m_s2=proto.accel_from_raw(f["accel_raw"]),
+            gyro_rad_s=proto.gyro_from_raw(f["gyro_raw"]),
+            state=f["state"],
+            status=f["status"],
+            faults=f["faults"],
+            rx_bad_frames=f["rx_bad_frames"],
+            last_setpoint_seq=f["last_setpoint_seq"],
+        )
+
 
 @dataclass
 class LinkCounters:
@@ -100,6 +117,104 @@ def profile_fields(cfg: ProfileConfig) -> dict[str, object]:
 
 assert all(m.upper() in proto.PROFILE_MODE for m in MODES), "profile modes out of sync with spec"
 
+Waiter = tuple[threading.Event, list]
+
+
+class CommandAnswers:
+    """The Due's ACK / NACK answers: the commands awaiting one (``BenchLink.command``), the
+    sequencing's pending commands (retried after ``retry_s``), the NACK counters."""
+
+    def __init__(self, counters: LinkCounters, retry_s: float) -> None:
+        self.counters = counters
+        self.retry_s = retry_s
+        self.pending: dict[str, float] = {}  #: command -> when the sequencing sent it
+        self.waiters: dict[tuple[int, int], Waiter] = {}  #: (id, seq) -> a command() call
+
+    def due(self, name: str, now: float) -> bool:
+        """The sequencing may send ``name`` now (not sent, or unanswered for ``retry_s``)."""
+        t = self.pending.get(name)
+        if t is not None and now - t <= self.retry_s:
+            return False
+        self.pending[name] = now
+        return True
+
+    def on_answer(self, msg: proto.Message) -> str:
+        """An ACK or NACK: count it, wake its waiter; returns the reason ("ok" for an ACK)."""
+        f, ok = msg.fields, msg.name == "ACK"
+        acked = proto.MESSAGES_BY_ID.get(f["acked_id"])
+        acked_name = acked.name if acked else str(f["acked_id"])
+        self.pending.pop(acked_name, None)
+        c = self.counters
+        if ok:
+            c.acks += 1
+            reason = "ok"
+        else:
+            c.nacks += 1
+            reason = proto.ERROR_NAMES.get(f["error"], str(f["error"]))
+            c.last_nack = f"{acked_name}: {reason}"
+            c.nack_log = [*c.nack_log[-9:], c.last_nack]
+        waiter = self.waiters.pop((f["acked_id"], f["acked_seq"]), None)
+        if waiter is not None:
+            evt, box = waiter
+            box[:] = [ok, reason]
+            evt.set()
+        return reason
+
+    def fail_all(self, why: str) -> None:
+        """The link is lost: every waiting command fails with ``why``."""
+        for evt, box in list(self.waiters.values()):
+            box[:] = [False, why]
+            evt.set()
+        self.waiters.clear()
+
+
+class FramePort:
+    """The pyserial port and the frames written to it (one lock: any thread may send)."""
+
+    def __init__(self, counters: LinkCounters, answers: CommandAnswers) -> None:
+        self.counters, self.answers = counters, answers
+        self.ser: serial.Serial | None = None
+        self.broken = False  #: a write failed: the reader thread reconnects
+        self._lock = threading.Lock()
+        self._seq = 0
+
+    def attach(self, ser: serial.Serial) -> None:
+        """A freshly opened port."""
+        with self._lock:
+            self.ser, self.broken = ser, False
+
+    def send(
+        self, name: str, fields: dict | None = None, waiter: Waiter | None = None
+    ) -> int | None:
+        """Write one frame; its seq, or None when not open or the write failed."""
+        with self._lock:
+            ser = self.ser
+            if ser is None or self.broken:
+                return None
+            self._seq = seq = (self._seq + 1) & 0xFF
+            frame = proto.encode(name, seq, fields)
+            if waiter is not None:
+                self.answers.waiters[(proto.MSG[name], seq)] = waiter
+            try:
+                ser.write(frame)
+            except (serial.SerialException, OSError) as exc:
+                self.counters.tx_errors += 1
+                self.counters.last_error = f"write: {exc}"
+                self.broken = True
+                return None
+            self.counters.tx_frames += 1
+            return seq
+
+    def close(self) -> None:
+        """Close the port (errors of a vanished device ignored)."""
+        with self._lock:
+            ser, self.ser = self.ser, None
+        if ser is not None:
+            try:
+                ser.close()
+            except (serial.SerialException, OSError):
+                pass
+
 
 class BenchLink:
     """Serial link to the Due with handshake, heartbeat, auto HOME/START and reconnect."""
@@ -134,7 +249,6 @@ class BenchLink:
         self.resume_after_reconnect = resume_after_reconnect
         self.reconnect_period_s = reconnect_period_s
         self.handshake_timeout_s = handshake_timeout_s
-        self.command_retry_s = command_retry_s
         self.telemetry_timeout_s = telemetry_timeout_s
         self._serial_factory = serial_factory
         self.decoder = proto.StreamDecoder()
@@ -145,12 +259,8 @@ class BenchLink:
         self.telemetry: Telemetry | None = None
         self.want_running = False
         self.running_since: float | None = None
-        self._ser: serial.Serial | None = None
-        self._broken = False
-        self._tx_lock = threading.Lock()
-        self._seq = 0
-        self._pending: dict[str, float] = {}
-        self._waiters: dict[tuple[int, int], tuple[threading.Event, list]] = {}
+        self.answers = CommandAnswers(self.counters, command_retry_s)
+        self.io = FramePort(self.counters, self.answers)
         self._closed = threading.Event()
         self._thread: threading.Thread | None = None
         self._ever_connected = False
@@ -230,42 +340,13 @@ class BenchLink:
         return box[0], box[1]
 
     # ------------------------------------------------------------------ internals
-    def _next_seq(self) -> int:
-        self._seq = (self._seq + 1) & 0xFF
-        return self._seq
-
     def _send(
-        self,
-        name: str,
-        fields: dict | None = None,
-        waiter: tuple[threading.Event, list] | None = None,
+        self, name: str, fields: dict | None = None, waiter: Waiter | None = None
     ) -> int | None:
-        with self._tx_lock:
-            ser = self._ser
-            if ser is None or self._broken:
-                return None
-            seq = self._next_seq()
-            frame = proto.encode(name, seq, fields)
-            if waiter is not None:
-                self._waiters[(proto.MSG[name], seq)] = waiter
-            try:
-                ser.write(frame)
-            except (serial.SerialException, OSError) as exc:
-                self.counters.tx_errors += 1
-                self.counters.last_error = f"write: {exc}"
-                self._broken = True
-                return None
-            self.counters.tx_frames += 1
-            return seq
+        return self.io.send(name, fields, waiter)
 
     def _close_port(self) -> None:
-        with self._tx_lock:
-            ser, self._ser = self._ser, None
-        if ser is not None:
-            try:
-                ser.close()
-            except (serial.SerialException, OSError):
-                pass
+        self.io.close()
 
     def _open(self) -> bool:
         check_baud(self.baud)  # never open at 1200, even if someone changed the attribute
@@ -281,8 +362,7 @@ class BenchLink:
                 self._last_open_log = now
                 self.on_event(f"cannot open {self.port}: {exc}; retrying")
             return False
-        with self._tx_lock:
-            self._ser, self._broken = ser, False
+        self.io.attach(ser)
         self.decoder.reset()
         with_err = False
         try:
@@ -296,7 +376,7 @@ class BenchLink:
         self.telemetry = None
         self._stale = False
         self.running_since = None
-        self._pending.clear()
+        self.answers.pending.clear()
         self.counters.connects += 1
         if self._ever_connected:
             self.counters.reconnects += 1
@@ -315,7 +395,7 @@ class BenchLink:
 
     def _run(self) -> None:
         while not self._closed.is_set():
-            if self._ser is None:
+            if self.io.ser is None:
                 if not self._open():
                     self._closed.wait(self.reconnect_period_s)
                     continue
@@ -333,16 +413,13 @@ class BenchLink:
         self._ever_connected = self._ever_connected or self.counters.connects > 0
         self.state = self.DISCONNECTED
         self.running_since = None
-        for evt, box in list(self._waiters.values()):
-            box[:] = [False, "link lost"]
-            evt.set()
-        self._waiters.clear()
+        self.answers.fail_all("link lost")
         self.on_event(f"lost {self.port}: {why}; reconnecting every {self.reconnect_period_s} s")
         self._closed.wait(self.reconnect_period_s)
 
     def _service(self) -> None:
-        ser = self._ser
-        if ser is None or self._broken:
+        ser = self.io.ser
+        if ser is None or self.io.broken:
             raise serial.SerialException(self.counters.last_error or "port broken")
         data = ser.read(max(1, min(ser.in_waiting, 4096)))
         now = time.monotonic()
@@ -378,74 +455,50 @@ class BenchLink:
         self.on_event(f"lost telemetry from {self.port}: setpoints stopped, STOP sent")
 
     def _dispatch(self, msg: proto.Message, now: float) -> None:
-        f = msg.fields
         if msg.name == "HELLO_REPLY":
-            self.firmware_version = tuple(f["firmware_version"])
-            self.due_limits = {k: f[k] for k in ("stroke_limit_m", "v_max_m_s", "a_max_m_s2")}
-            if f["protocol_version"] != proto.PROTOCOL_VERSION:
-                self.state = self.VERSION_MISMATCH
-                self.on_event(f"protocol {f['protocol_version']} != {proto.PROTOCOL_VERSION}")
-                return
-            if abs(f["stroke_limit_m"] - STROKE_LIMIT_M) > 1e-6:
-                self.on_event(
-                    f"firmware stroke limit {f['stroke_limit_m']:.4f} m != host {STROKE_LIMIT_M} m:"
-                    " reflash the Due"
-                )
-            if self.state == self.HANDSHAKE:
-                self.state = self.READY
-                self._ever_connected = True
-                self._send("SET_PROFILE", profile_fields(self.profile))
-                self.on_event(f"Due firmware {self.firmware_version} ready")
+            self._on_hello_reply(msg.fields)
         elif msg.name in ("ACK", "NACK"):
-            ok = msg.name == "ACK"
-            acked = proto.MESSAGES_BY_ID.get(f["acked_id"])
-            acked_name = acked.name if acked else str(f["acked_id"])
-            self._pending.pop(acked_name, None)
-            if ok:
-                self.counters.acks += 1
-                reason = "ok"
-            else:
-                self.counters.nacks += 1
-                reason = proto.ERROR_NAMES.get(f["error"], str(f["error"]))
-                self.counters.last_nack = f"{acked_name}: {reason}"
-                self.counters.nack_log = [*self.counters.nack_log[-9:], self.counters.last_nack]
-                if acked_name == "HELLO" and reason == "BAD_VERSION":
-                    self.state = self.VERSION_MISMATCH
-            waiter = self._waiters.pop((f["acked_id"], f["acked_seq"]), None)
-            if waiter is not None:
-                evt, box = waiter
-                box[:] = [ok, reason]
-                evt.set()
+            reason = self.answers.on_answer(msg)
+            acked = proto.MESSAGES_BY_ID.get(msg.fields["acked_id"])
+            if acked is not None and acked.name == "HELLO" and reason == "BAD_VERSION":
+                self.state = self.VERSION_MISMATCH
         elif msg.name == "TELEMETRY":
-            tel = Telemetry(
-                stamp=now,
-                due_time_us=f["due_time_us"],
-                position_m=f["position_m"],
-                velocity_m_s=f["velocity_m_s"],
-                accel_m_s2=proto.accel_from_raw(f["accel_raw"]),
-                gyro_rad_s=proto.gyro_from_raw(f["gyro_raw"]),
-                state=f["state"],
-                status=f["status"],
-                faults=f["faults"],
-                rx_bad_frames=f["rx_bad_frames"],
-                last_setpoint_seq=f["last_setpoint_seq"],
+            self._on_telemetry(Telemetry.from_fields(msg.fields, now), now)
+
+    def _on_hello_reply(self, f: dict[str, Any]) -> None:
+        """The handshake's answer: versions, the Due's limits; READY and SET_PROFILE."""
+        self.firmware_version = tuple(f["firmware_version"])
+        self.due_limits = {k: f[k] for k in ("stroke_limit_m", "v_max_m_s", "a_max_m_s2")}
+        if f["protocol_version"] != proto.PROTOCOL_VERSION:
+            self.state = self.VERSION_MISMATCH
+            self.on_event(f"protocol {f['protocol_version']} != {proto.PROTOCOL_VERSION}")
+            return
+        if abs(f["stroke_limit_m"] - STROKE_LIMIT_M) > 1e-6:
+            self.on_event(
+                f"firmware stroke limit {f['stroke_limit_m']:.4f} m != host {STROKE_LIMIT_M} m:"
+                " reflash the Due"
             )
-            self.telemetry = tel
-            self.counters.telemetry += 1
-            if tel.state == proto.STATE["RUNNING"]:
-                if self.running_since is None:
-                    self.running_since = now
-            else:
-                self.running_since = None
-            if self.state == self.READY:
-                self._sequence(tel, now)
-            if self.on_telemetry is not None:
-                self.on_telemetry(tel)
+        if self.state == self.HANDSHAKE:
+            self.state = self.READY
+            self._ever_connected = True
+            self._send("SET_PROFILE", profile_fields(self.profile))
+            self.on_event(f"Due firmware {self.firmware_version} ready")
+
+    def _on_telemetry(self, tel: Telemetry, now: float) -> None:
+        self.telemetry = tel
+        self.counters.telemetry += 1
+        if tel.state == proto.STATE["RUNNING"]:
+            if self.running_since is None:
+                self.running_since = now
+        else:
+            self.running_since = None
+        if self.state == self.READY:
+            self._sequence(tel, now)
+        if self.on_telemetry is not None:
+            self.on_telemetry(tel)
 
     def _maybe(self, name: str, now: float) -> None:
-        t = self._pending.get(name)
-        if t is None or now - t > self.command_retry_s:
-            self._pending[name] = now
+        if self.answers.due(name, now):
             self._send(name)
 
     def _sequence(self, tel: Telemetry, now: float) -> None:
