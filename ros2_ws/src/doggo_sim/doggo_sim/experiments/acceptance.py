@@ -19,7 +19,7 @@ delay, the paper's 5 % noise, every margin reported as the mean and the worst ov
   seed within ``--max-moved-cm`` of where they started.
 
     ros2 run doggo_sim acceptance [--policy FILE] [--delays 0,1,2,3] [--seeds 7001,7002,7003]
-        [--duration-s 30] [--hold-s 120] [--json OUT]
+        [--duration-s 30] [--hold-s 120] [--engine pybullet|mujoco] [--json OUT]
 """
 
 from __future__ import annotations
@@ -60,12 +60,17 @@ class Check:
 
 
 def battery(
-    policy: str | None, delay: int, seeds: Iterable[int], seconds: float, hold_s: float
+    policy: str | None,
+    delay: int,
+    seeds: Iterable[int],
+    seconds: float,
+    hold_s: float,
+    engine: str = "pybullet",
 ) -> list[tuple[tuple, RunSpec]]:
     """(key, spec) of every run: the report's plan per seed (EG and LEVEL), plus EG's holds."""
     out: list[tuple[tuple, RunSpec]] = []
     for seed in seeds:
-        exps = plan(seconds, seed, policy, False, latency_steps=delay)
+        exps = plan(seconds, seed, policy, False, latency_steps=delay, engine=engine)
         for s in exps["table"]:
             out += [(("sine", s.delta_deg_s, s.epsilon_deg, s.group, seed), s)]
         for s in exps["robust"] + exps["real"]:
@@ -77,7 +82,9 @@ def battery(
             out += [
                 (
                     ("hold", d, e, seed),
-                    RunSpec(d, e, "EG", seed, hold_s, policy=policy, latency_steps=delay),
+                    RunSpec(
+                        d, e, "EG", seed, hold_s, policy=policy, latency_steps=delay, engine=engine
+                    ),
                 )
                 for d, e in PAPER_CONDITIONS
             ]
@@ -196,11 +203,12 @@ def accept(
     hold_s: float = 0.0,
     max_moved_m: float = 0.05,
     workers: int | None = None,
+    engine: str = "pybullet",
 ) -> list[Check]:
-    """Every check at every delay (runs spread over ``workers`` processes)."""
+    """Every check at every delay on ``engine`` (runs spread over ``workers`` processes)."""
     checks = []
     for delay in delays:
-        bat = battery(policy, delay, seeds, seconds, hold_s)
+        bat = battery(policy, delay, seeds, seconds, hold_s, engine)
         results = run_specs([s for _, s in bat], workers=workers, progress=False)
         rows = {k: r for (k, _), r in zip(bat, results, strict=True)}
         these = [
@@ -246,8 +254,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-moved-cm", type=cli.positive_float, default=5.0)
     ap.add_argument("--json", help="write every figure to this file")
     cli.add_workers(ap)
+    cli.add_engine(ap)
     args = ap.parse_args(argv)
     delays = [int(d) for d in args.delays.split(",")]
+    from doggo_sim.physics.engine import check_engine
+
+    try:
+        check_engine(args.engine)
+    except ValueError as exc:
+        ap.error(str(exc))
     checks = accept(
         args.policy,
         delays,
@@ -256,10 +271,11 @@ def main(argv: list[str] | None = None) -> int:
         args.hold_s,
         args.max_moved_cm / 100.0,
         args.workers,
+        args.engine,
     )
     failed = sum(bool(c.failures) for c in checks)
     if args.json:
-        doc = {"seeds": args.seeds, "checks": [c.__dict__ for c in checks]}
+        doc = {"engine": args.engine, "seeds": args.seeds, "checks": [c.__dict__ for c in checks]}
         with open(args.json, "w") as f:
             json.dump(doc, f, indent=1, default=str)
     print("PASS" if not failed else f"FAIL ({failed} checks)")
