@@ -103,6 +103,7 @@ class DueEmulator:
     firmware_version = _PartAttribute("firmware.settings")
     protocol_version = _PartAttribute("firmware.settings")
     limits = _PartAttribute("firmware.settings")
+    drivers = _PartAttribute("firmware")
     axes = _PartAttribute("firmware")
     followers = _PartAttribute("firmware")
     state = _PartAttribute("firmware")
@@ -139,6 +140,7 @@ class DueEmulator:
         firmware_version: tuple[int, int, int] = FirmwareSettings.firmware_version,
         protocol_version: int = FirmwareSettings.protocol_version,
         limits: AxisLimits | None = None,
+        max_step_rate_hz: float | None = None,
         seed: int = 0,
     ) -> None:
         if port_path is None:
@@ -157,6 +159,7 @@ class DueEmulator:
             firmware_version=firmware_version,
             protocol_version=protocol_version,
             limits=limits or AxisLimits(),
+            max_step_rate_hz=max_step_rate_hz,
         )
         self.firmware = DueFirmware(measure or KinematicBench(), settings, homed=start_homed)
         self.telemetry_period_s = telemetry_period_s
@@ -372,7 +375,7 @@ class DueEmulator:
             self.firmware.control_step(t, dt)
         elif self.firmware.stalled_isr(t, dt, blocked_since):
             self._watchdog_reset()
-        self.firmware.measure_now(t)
+        self.firmware.measure_now(t, dt)
 
     def _watchdog_reset(self) -> None:
         """The watchdog resets the board; plugged in, the host sees it re-enumerate."""

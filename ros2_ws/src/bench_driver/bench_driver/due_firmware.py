@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 from bench_driver import protocol as proto
 from bench_driver.due_pins import DueInputs
-from bench_driver.due_sample import REST_SAMPLE, BenchSample, MeasureFn
+from bench_driver.due_sample import REST_SAMPLE, BenchSample, MeasureFn, StepperDrivers
 from bench_driver.motion import AxisLimits, AxisTracker, SetpointFollower
 from bench_driver.profiles import MODES, STROKE_LIMIT_M
 
@@ -56,6 +56,8 @@ class FirmwareSettings:
     firmware_version: tuple[int, int, int] = (1, 0, 0)
     protocol_version: int = proto.PROTOCOL_VERSION
     limits: AxisLimits = field(default_factory=AxisLimits)
+    #: Step rate above which the motors lose steps (:class:`StepperDrivers`; None: never).
+    max_step_rate_hz: float | None = None
 
 
 class DueFirmware:
@@ -67,6 +69,7 @@ class DueFirmware:
         self.inputs = DueInputs()  #: limit switches and e-stop (pins, debounced)
         self.stall_stop_s: float | None = None  #: last hang: seconds until the steppers rested
         self.axes = [AxisTracker(settings.limits) for _ in range(3)]
+        self.drivers = StepperDrivers(settings.max_step_rate_hz)
         self._handlers: dict[str, Callable[[proto.Message, float], bytes | None]] = {
             "HELLO": self._on_hello,
             "HEARTBEAT": self._on_heartbeat,
@@ -233,12 +236,16 @@ class DueFirmware:
         return self._ack(msg)
 
     # ------------------------------------------------------------------ motion
-    def measure_now(self, t: float) -> None:
-        """The strokes, velocities and Gyro B after this physics step."""
-        pos = [ax.pos for ax in self.axes]
-        vel = [ax.vel for ax in self.axes]
-        acc = [ax.acc for ax in self.axes]
-        self.sample = self.measure(t, pos, vel, acc)
+    def measure_now(self, t: float, dt: float) -> None:
+        """The strokes, velocities and Gyro B after this physics step: the platform where the
+        motors are (lost steps included), the strokes as the step counters say."""
+        vel = self.drivers.step([ax.vel for ax in self.axes], dt)
+        lost = self.drivers.lost_m
+        pos = [ax.pos - d for ax, d in zip(self.axes, lost, strict=True)]
+        acc = [0.0 if v != ax.vel else ax.acc for ax, v in zip(self.axes, vel, strict=True)]
+        s = self.measure(t, pos, vel, acc)
+        counted = tuple(p + d for p, d in zip(s.position_m, lost, strict=True))
+        self.sample = BenchSample(counted, s.velocity_m_s, s.accel_m_s2, s.gyro_rad_s)  # type: ignore[arg-type]  # three axes
 
     def stalled_isr(self, t: float, dt: float, blocked_since: float) -> bool:
         """The loop spins in UDD_Send since ``blocked_since``: the step ISR alone runs; True

@@ -63,3 +63,33 @@ class KinematicBench:
             c * math.cos(roll) * math.cos(pitch),
         )
         return BenchSample(tuple(pos), tuple(vel), accel, gyro)  # type: ignore[arg-type]  # three steppers: 3-tuples
+
+
+#: The sketch's step resolution (``bench_config.h``: ``MOTOR_STEPS_PER_REV * MICROSTEPS /
+#: SCREW_LEAD_M`` = 200 * 4 / 0.005 m), steps per metre of stroke.
+STEPS_PER_M = 200.0 * 4.0 / 0.005
+
+
+class StepperDrivers:
+    """The step/dir drivers and motors behind the step ISR, open loop: above
+    ``max_step_rate_hz`` a motor loses its steps (it stalls while the pulses go on), and the
+    firmware, which counts pulses, never knows.  ``None``: no limit (the sketch's driver is an
+    assumed TB6600 / DM542 class, whose pulse-rate limit the project has no datasheet for)."""
+
+    def __init__(self, max_step_rate_hz: float | None = None) -> None:
+        if max_step_rate_hz is not None and not max_step_rate_hz > 0.0:
+            raise ValueError(f"max_step_rate_hz must be > 0 or None, got {max_step_rate_hz}")
+        self.max_step_rate_hz = max_step_rate_hz
+        self.lost_m = [0.0, 0.0, 0.0]  #: counted minus moved stroke per axis [m]
+
+    def step(self, vel: Sequence[float], dt: float) -> list[float]:
+        """One physics step at the planned velocities; the motors' velocities."""
+        out = []
+        for k, v in enumerate(vel):
+            over = (
+                self.max_step_rate_hz is not None and abs(v) * STEPS_PER_M > self.max_step_rate_hz
+            )
+            if over:
+                self.lost_m[k] += v * dt
+            out.append(0.0 if over else float(v))
+        return out

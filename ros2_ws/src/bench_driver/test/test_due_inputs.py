@@ -115,3 +115,38 @@ def test_a_target_clamped_at_the_soft_limit_stops_there() -> None:
         peak = max(peak, ax.pos)
     assert peak == pytest.approx(STROKE_LIMIT_M, abs=2e-4)  # a step's overshoot (1 ms)
     assert peak < STROKE_LIMIT_M + proto.TRAVEL["soft_limit_margin_m"] / 4
+
+
+def test_steps_beyond_the_drivers_rate_are_lost_unseen() -> None:
+    """Open loop: with a 20 kHz driver limit, v_max (0.15 m/s = 24 kHz) loses steps; the step
+    counters (telemetry) never see it, only the platform's IMU does."""
+    from bench_driver.due_sample import STEPS_PER_M
+
+    assert proto.LIMITS["v_max_m_s"] * STEPS_PER_M == pytest.approx(24_000)
+    fw = DueFirmware(KinematicBench(), FirmwareSettings(max_step_rate_hz=20_000.0), homed=True)
+    fw.state = ST["RUNNING"]
+    for k, ax in enumerate(fw.axes):
+        ax.vel = 0.15 if k == 0 else 0.0
+    t = 0.0
+    for _ in range(100):  # 0.1 s at 24 kHz on axis 0
+        t += DT
+        fw.axes[0].pos += 0.15 * DT
+        fw.measure_now(t, DT)
+    assert fw.drivers.lost_m[0] == pytest.approx(0.015)
+    assert fw.sample.position_m[0] == pytest.approx(0.015)  # counted: looks like it moved
+    assert fw.sample.accel_m_s2 == pytest.approx((0.0, 0.0, proto.G0))  # the platform did not
+    fine = DueFirmware(KinematicBench(), FirmwareSettings(), homed=True)
+    fine.axes[0].vel = 0.15
+    fine.measure_now(DT, DT)
+    assert fine.drivers.lost_m == [0.0, 0.0, 0.0]
+
+
+def test_the_emulated_step_resolution_is_the_sketchs() -> None:
+    import re
+
+    from bench_driver import gen_firmware_header as gen
+    from bench_driver.due_sample import STEPS_PER_M
+
+    text = (gen.HEADER_PATH.parent / "bench_config.h").read_text(encoding="utf-8")
+    num = {n: float(v) for n, v in re.findall(r"#define (\w+) ([0-9.]+)f", text)}
+    assert num["MOTOR_STEPS_PER_REV"] * num["MICROSTEPS"] / num["SCREW_LEAD_M"] == STEPS_PER_M
