@@ -37,12 +37,22 @@ from bench_driver.due_sample import REST_SAMPLE, BenchSample, MeasureFn, Stepper
 from bench_driver.motion import AxisLimits, AxisTracker, SetpointFollower
 from bench_driver.profiles import MODES, STROKE_LIMIT_M
 
+#: The WDT counts the slow clock SLCK / 128.  ArduinoCore-sam never selects the 32.768 kHz
+#: crystal (``system_sam3xa.c`` ``SystemInit`` switches only the main clock; ``SUPC_CR_XTALSEL``
+#: is never written), so SLCK is the internal RC oscillator: 32 kHz typical, 20-44 kHz
+#: (SAM3X/SAM3A datasheet, Electrical Characteristics, 32 kHz RC oscillator).
+SLOW_CLOCK_HZ = 32768.0  #: what ``watchdogEnable`` assumes (``watchdog.cpp``)
+SLOW_RC_MIN_HZ, SLOW_RC_MAX_HZ = 20e3, 44e3
 
-def watchdog_period_s(timeout_ms: int) -> float:
+
+def watchdog_period_s(timeout_ms: int, slow_clock_hz: float = SLOW_CLOCK_HZ) -> float:
     """The period ``watchdogEnable(timeout_ms)`` sets (ArduinoCore-sam
-    ``cores/arduino/watchdog.cpp``): counts of 128 slow-clock cycles (1/256 s), 1..0xFFF."""
+    ``cores/arduino/watchdog.cpp``): counts of 128 slow-clock cycles (1/256 s at the
+    32.768 kHz it assumes), 1..0xFFF; ``slow_clock_hz``: the RC oscillator's actual rate."""
+    if not slow_clock_hz > 0.0:
+        raise ValueError(f"slow_clock_hz must be > 0, got {slow_clock_hz}")
     counts = min(max(timeout_ms * 256 // 1000, 1), 0xFFF)
-    return counts / 256.0
+    return counts * 128.0 / slow_clock_hz
 
 
 @dataclass

@@ -150,3 +150,17 @@ def test_the_emulated_step_resolution_is_the_sketchs() -> None:
     text = (gen.HEADER_PATH.parent / "bench_config.h").read_text(encoding="utf-8")
     num = {n: float(v) for n, v in re.findall(r"#define (\w+) ([0-9.]+)f", text)}
     assert num["MOTOR_STEPS_PER_REV"] * num["MICROSTEPS"] / num["SCREW_LEAD_M"] == STEPS_PER_M
+
+
+def test_the_watchdog_on_the_slow_rc_stays_well_above_the_stall_guard() -> None:
+    """The WDT runs off the internal slow RC (20-44 kHz, not the 32.768 kHz watchdogEnable
+    assumes): 100 ms requested is 72.7-160 ms; the stall guard (5 ms) always brakes first."""
+    from bench_driver.due_firmware import SLOW_RC_MAX_HZ, SLOW_RC_MIN_HZ, watchdog_period_s
+
+    ms = proto.TIMING["watchdog_ms"]
+    assert watchdog_period_s(ms) == pytest.approx(25 / 256)
+    shortest, longest = watchdog_period_s(ms, SLOW_RC_MAX_HZ), watchdog_period_s(ms, SLOW_RC_MIN_HZ)
+    assert shortest == pytest.approx(0.0727, abs=1e-4) and longest == pytest.approx(0.160)
+    assert shortest > 10 * proto.TIMING["control_stall_ms"] * 1e-3
+    with pytest.raises(ValueError, match="slow_clock_hz"):
+        watchdog_period_s(ms, 0.0)
