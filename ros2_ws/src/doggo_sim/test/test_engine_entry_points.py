@@ -56,16 +56,36 @@ def test_report_plans_every_run_on_the_engine():
     assert {s.engine for s in default} == {"pybullet"}
 
 
-def test_sim_node_parameter_engine():
-    from doggo_policy.ros_util import parameter_defaults
-    from doggo_sim.node.parameters import READ_ONLY, SimNodeConfig, config_from_values
+def test_sim_node_parameter_engine(ros_domain):
+    """``engine`` is a read-only sim_node parameter, default pybullet; an unknown engine is
+    refused at declaration with the choices."""
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
 
-    assert "engine" in READ_ONLY
-    values = parameter_defaults(SimNodeConfig(), wait_for_nodes=[])
-    assert config_from_values(values).engine == "pybullet"
-    assert config_from_values({**values, "engine": "mujoco"}).engine == "mujoco"
-    with pytest.raises(ValueError, match="unknown engine 'ode'"):
-        config_from_values({**values, "engine": "ode"})
+    from doggo_policy import node_params
+    from doggo_sim.node.parameters import SimNodeConfig
+
+    (engine,) = [f for f in node_params.fields(SimNodeConfig) if f.name == "engine"]
+    assert node_params.info(engine).read_only
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        for value, expected in ((None, "pybullet"), ("mujoco", "mujoco")):
+            overrides = [] if value is None else [Parameter("engine", value=value)]
+            node = Node("sim_node_params", context=context, parameter_overrides=overrides)
+            assert node_params.declare(node, SimNodeConfig).engine == expected
+            node.destroy_node()
+        node = Node(
+            "sim_node_params",
+            context=context,
+            parameter_overrides=[Parameter("engine", value="ode")],
+        )
+        with pytest.raises(ValueError, match="engine must be one of pybullet, mujoco, got 'ode'"):
+            node_params.declare(node, SimNodeConfig)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 def test_emulated_rigs_physics_runs_on_mujoco():

@@ -86,6 +86,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -95,21 +96,32 @@ from std_srvs.srv import Trigger
 
 from bench_driver.profiles import DisturbanceProfile, ProfileConfig
 from doggo_policy import contract, ros_util
+from doggo_policy import node_params as np_
 from doggo_sim.learning.env import DoggoBalanceEnv
 from doggo_sim.node.commands import CommandInbox
 from doggo_sim.node.diagnostics import SimDiagnostics
 from doggo_sim.node.messages import SensorMessages
-from doggo_sim.node.parameters import (
-    SimNodeConfig,
-    config_from_values,
-    descriptor,
-    parse_change,
-)
+from doggo_sim.node.parameters import SimNodeConfig, bench_change
 from doggo_sim.node.scheduling import SimLoop, peers_ready
 from doggo_sim.node.stepping import EpisodeStepper, build_env
 from doggo_sim.node.summary import RunCounters, run_summary
 
 NODE_NAME = "sim_node"
+
+INTERFACE = np_.NodeInterface(
+    name=NODE_NAME,
+    parameters=SimNodeConfig,
+    subscribes={contract.topic("joint_commands"): "sensor_msgs/msg/JointState"},
+    publishes={
+        contract.topic("clock"): "rosgraph_msgs/msg/Clock",
+        contract.topic("joint_states"): "sensor_msgs/msg/JointState",
+        contract.topic("imu"): "sensor_msgs/msg/Imu",
+        contract.topic("bench_imu"): "sensor_msgs/msg/Imu",
+        contract.topic("bench_joint_states"): "sensor_msgs/msg/JointState",
+        contract.topic("diagnostics"): "diagnostic_msgs/msg/DiagnosticArray",
+    },
+    services={f"/{NODE_NAME}/reset": "std_srvs/srv/Trigger"},
+)
 
 
 class SimNode(Node):
@@ -117,7 +129,8 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self.cfg = self._declare_parameters()  #: the parameters now (replaced on a change)
+        #: The parameters now (replaced on a change); ValueError names a bad start value.
+        self.cfg = np_.declare(self, SimNodeConfig)
         self.counters = RunCounters()
         self.stop_requested = False
         log = self.get_logger()
@@ -148,10 +161,9 @@ class SimNode(Node):
             JointState, contract.topic("joint_commands"), self._on_command, qos
         )
         self.create_service(Trigger, "~/reset", self._on_reset)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._executor = ros_util.make_executor(
-            ros_util.declare_executor_parameter(self), self.context
-        )
+        self.add_on_set_parameters_callback(self._check_bench)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self._executor = ros_util.make_executor(self.cfg.executor, self.context)
         self._executor.add_node(self)
         self.loop = SimLoop(self, self.stepper, self.inbox, self.counters, self.diagnostics)
         self.stepper.reset(seed=self.cfg.seed, reason="start")
@@ -173,34 +185,33 @@ class SimNode(Node):
         )
 
     # -- parameters -----------------------------------------------------------------------------
-    def _declare_parameters(self) -> SimNodeConfig:
-        # By type: an empty list would declare a byte array (unset: the config's wait_for_nodes).
-        p = ros_util.parameter_defaults(SimNodeConfig(), wait_for_nodes=Parameter.Type.STRING_ARRAY)
-        values = {
-            name: self.declare_parameter(name, default, descriptor(name)).value
-            for name, default in p.items()
-        }
-        return config_from_values(values)
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Check a parameter change as a whole, then apply it to the running sim."""
+    def _check_bench(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse a change whose bench parameters, together, make an impossible profile
+        (each parameter's own check is node_params')."""
         try:
-            change = parse_change(params, self.env.profile_cfg)
+            bench_change(params, self.env.profile_cfg)
         except (TypeError, ValueError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        if change.profile is not None:
-            self._apply_profile(change.profile)
-        self.cfg = replace(self.cfg, **change.config_fields())  # type: ignore[arg-type]  # replace() checks the fields
-        noise = {k: v for k, v in change.other.items() if k in ("obs_noise", "action_noise")}
-        if noise:
-            self.env.noise = replace(self.env.noise, **noise)  # type: ignore[arg-type]  # floats, checked in parameters.py
-        if "duration_s" in change.other:
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply a change that was accepted to the running sim."""
+        self.cfg = np_.current(self, SimNodeConfig)
+        profile = bench_change(params, self.env.profile_cfg)
+        if profile is not None:
+            self._apply_profile(profile)
+        names = {p.name for p in params}
+        if names & {"obs_noise", "action_noise"}:
+            self.env.noise = replace(
+                self.env.noise, obs_noise=self.cfg.obs_noise, action_noise=self.cfg.action_noise
+            )
+        if "duration_s" in names:
             self.stepper.set_duration(self.cfg.duration_s)
-        changes = change.describe()
+        fields = {f.name for f in np_.fields(SimNodeConfig)}
+        changes = ", ".join(f"{p.name}={p.value}" for p in params if p.name in fields)
         if changes:
             self.get_logger().info(f"parameters changed: {changes}")
             self.counters.event(f"parameters changed: {changes}")
-        return SetParametersResult(successful=True)
 
     def _apply_profile(self, cfg: ProfileConfig) -> None:
         """Swap the running world's profile; keeps the robot, the world time and the seed."""
@@ -308,11 +319,12 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point: exit 0 after ``duration_s`` or on SIGINT/SIGTERM, 2 on a bad parameter."""
+    """Entry point: exit 0 after ``duration_s`` or on SIGINT/SIGTERM, 2 on a bad parameter
+    (its value refused by its check, or of the wrong type)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = SimNode()
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, ParameterException) as exc:  # a bad start value
         print(f"{NODE_NAME}: cannot start: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
