@@ -26,10 +26,7 @@ MAX_CLASS_LINES = 300
 #: fails once one of them is within the limits (then remove it here).  Empty it when done.
 SIZE_PENDING: frozenset[str] = frozenset(
     {
-        "bench_driver/bench_driver/due_firmware.py",
-        "bench_driver/bench_driver/link.py",
         "doggo_hw/doggo_hw/imu_node.py",
-        "doggo_hw/doggo_hw/odrive_bridge.py",
         "doggo_hw/doggo_hw/odrive_node.py",
     }
 )
@@ -39,10 +36,6 @@ SIZE_PENDING: frozenset[str] = frozenset(
 #: remove it here).  Empty it when done.
 CYCLES_PENDING: frozenset[str] = frozenset(
     {
-        # doggo_hw's ODrive emulator, being split up now (board <-> axis_firmware, fibre).
-        "doggo_hw.odrive_emulation.axis_firmware",
-        "doggo_hw.odrive_emulation.board",
-        "doggo_hw.odrive_emulation.fibre",
         # SimConfig lives in physics.world, which world_base / mujoco_world / engine import
         # (TYPE_CHECKING), while world imports engine's check_engine (lazily).
         "doggo_sim.physics.engine",
