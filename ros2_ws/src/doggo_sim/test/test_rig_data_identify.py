@@ -19,7 +19,7 @@ from doggo_sim.rig_data.bag_reader import read_bag
 from doggo_sim.rig_data.bag_writer import write_bag
 from doggo_sim.rig_data.identify import main
 from doggo_sim.rig_data.replay import replay_report
-from doggo_sim.rig_data.sim_params import SimParams, load_sim_params
+from doggo_sim.rig_data.sim_params import SimParams, load_sim_params, save_sim_params
 from doggo_sim.rig_data.sim_run import policy_controller, run_sim
 
 TRUTH = SimParams(trunk_mass_kg=4.5, motor_strength=0.9, latency_steps=3)
@@ -53,6 +53,31 @@ def test_identify_recovers_the_mass_and_the_delay_and_halves_the_gap(bags, tmp_p
     (before,), (after,) = doc["gap_before_held_out"], doc["gap_after_held_out"]
     assert after["cost"] <= 0.5 * before["cost"], (before["cost"], after["cost"])
     assert after["tilt_rms_diff_rad"] < before["tilt_rms_diff_rad"]
+
+
+def test_with_the_trunk_weighed_identify_recovers_the_strength(bags, tmp_path):
+    """The lab weighs the trunk (a scale, not a bag): held fixed, the strength is found."""
+    fit, held, _ = bags
+    measured = save_sim_params(SimParams(trunk_mass_kg=TRUTH.trunk_mass_kg), tmp_path / "m.yaml")
+    out = tmp_path / "id"
+    args = [str(fit), "--held-out", str(held), "--sim-params", str(measured), "--fit",
+            "motor_strength,latency_steps", "--restarts", "1", "--max-evals", "20",
+            "--delays", "1", "--out-dir", str(out)]  # fmt: skip
+    assert main(args) == 0
+    best = load_sim_params(out / "sim_params.yaml")
+    assert best.trunk_mass_kg == TRUTH.trunk_mass_kg  # measured, held: exact by construction
+    assert best.motor_strength == pytest.approx(TRUTH.motor_strength, rel=0.05)
+    assert best.latency_steps == TRUTH.latency_steps
+    doc = json.loads((out / "identify.json").read_text())
+    (before,), (after,) = doc["gap_before_held_out"], doc["gap_after_held_out"]
+    assert after["cost"] <= 0.5 * before["cost"], (before["cost"], after["cost"])
+
+
+def test_a_bad_measured_file_is_one_line(bags, tmp_path, capsys):
+    (tmp_path / "bad.yaml").write_text("trunk_mass_kg: -1\n")
+    args = [str(bags[0]), "--sim-params", str(tmp_path / "bad.yaml"), "--out-dir", str(tmp_path)]
+    assert main(args) == 2
+    assert "identify: error: --sim-params:" in capsys.readouterr().err
 
 
 def test_a_bench_recording_sees_mass_over_strength(bags):

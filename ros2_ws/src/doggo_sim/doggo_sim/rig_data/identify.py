@@ -7,6 +7,11 @@ physical bounds (:data:`BOUNDS`), with ``cma`` (the observation delay an integer
 values; ``replay`` and ``evaluate`` take it with ``--sim-params``) and ``identify.json`` (each
 restart's values, their spread, and the gap before and after on the fitted bags and on the
 ``--held-out`` ones) into ``--out-dir``.
+
+A bench recording tells the trunk mass from the motor strength only through their ratio
+(docs/rig.md), so measure what can be measured and fit the rest: ``--sim-params MEASURED.yaml``
+holds the values that stay fixed (the trunk weighed on a scale, for example) and is the start
+and the base of the fit; ``--fit motor_strength,...`` then finds the strength itself.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from doggo_sim import cli
 from doggo_sim.rig_data.bag_reader import BagData, BagError, read_bag
 from doggo_sim.rig_data.gap import Recorded, gap_cost, replay_gap
 from doggo_sim.rig_data.replay import simulate
-from doggo_sim.rig_data.sim_params import SimParams, save_sim_params
+from doggo_sim.rig_data.sim_params import SimParams, load_sim_params, save_sim_params
 from doggo_sim.rig_data.sim_run import Controller, policy_controller
 
 #: Physical bounds of each fitted parameter (SI): the randomisation ranges of the training
@@ -199,6 +204,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--max-evals", type=int, default=100, help="replays per fit")
     ap.add_argument("--delays", type=int, default=3, help="delays of the scan fitted at")
     ap.add_argument("--skip-s", type=float, default=SKIP_S, help="start of each replay to skip [s]")
+    ap.add_argument(
+        "--sim-params",
+        type=Path,
+        help="measured values (a sim_params.yaml) held fixed and used as the fit's start",
+    )
     cli.add_policy(ap)
     cli.add_seed(ap)
     cli.add_output_dir(ap, "--out-dir", Path("identified"), "sim_params.yaml and identify.json")
@@ -211,12 +221,19 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     controller = policy_controller(args.policy)
     fit_bags = [read_bag(p) for p in args.bags]
     held = [read_bag(p) for p in args.held_out]
-    doc = identify(fit_bags, names, controller, restarts=args.restarts,
+    base = SimParams()
+    if args.sim_params is not None:
+        try:
+            base = load_sim_params(args.sim_params)
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"--sim-params: {exc}") from None
+    doc = identify(fit_bags, names, controller, base=base, restarts=args.restarts,
                    max_evals=args.max_evals, seed=args.seed, skip_s=args.skip_s,
                    delays=args.delays)  # fmt: skip
     best = SimParams().with_values(**doc["best"])
+    doc["measured"] = None if args.sim_params is None else str(args.sim_params)
     for label, bags in (("fitted", fit_bags), ("held_out", held)):
-        doc[f"gap_before_{label}"] = gap_table(bags, SimParams(), controller, args.skip_s)
+        doc[f"gap_before_{label}"] = gap_table(bags, base, controller, args.skip_s)
         doc[f"gap_after_{label}"] = gap_table(bags, best, controller, args.skip_s)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     save_sim_params(best, args.out_dir / "sim_params.yaml",
