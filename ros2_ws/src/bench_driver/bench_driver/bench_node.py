@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -43,49 +43,52 @@ if TYPE_CHECKING:
 
 from bench_driver import bench_messages, profiles
 from bench_driver.bench_messages import ImuVariances, quaternion_from_roll_pitch
-from bench_driver.link import BenchLink, Telemetry, check_baud
+from bench_driver.bench_params import (
+    DEFAULT_PORT,
+    INTERLOCK_TOPICS,
+    PROFILE_PARAMS,
+    BenchNodeParams,
+)
+from bench_driver.link import BenchLink, Telemetry
 from bench_driver.rig_guard import RigGuard
 from doggo_policy import contract
+from doggo_policy import node_params as np_
 from doggo_policy.ros_util import CONTROL_QOS, publish_diagnostics
 
-__all__ = ["BenchNode", "SetpointGenerator", "main", "quaternion_from_roll_pitch", "smoothstep"]
-
-#: The Due's udev name (docker/udev/99-doggo.rules): the ODrives are ``/dev/ttyACM*`` too, so
-#: a ``ttyACM`` number can name an ODrive after a re-plug.
-DEFAULT_PORT = "/dev/bench_due"
-#: Node parameter -> ProfileConfig field.
-PROFILE_PARAMS: dict[str, str] = {
-    "disturbance": "mode",
-    "delta_deg_s": "delta_deg_s",
-    "epsilon_deg": "epsilon_deg",
-    "amplitude_m": "amplitude_m",
-    "ramp_rate_deg_s": "ramp_rate_deg_s",
-    "ramp_limit_deg": "ramp_limit_deg",
-    "ramp_axis_deg": "ramp_axis_deg",
-    "random_tilt_deg": "random_tilt_deg",
-    "noise_m": "noise_m",
-    "seed": "seed",
-}
-#: The ready topics the bench waits for (``interlock_topics``' default).
-INTERLOCK_TOPICS = [
-    contract.ODRIVE_READY_TOPIC,
-    contract.IMU_READY_TOPIC,
-    contract.RUNNING_TOPIC,
+__all__ = [
+    "DEFAULT_PORT",
+    "INTERFACE",
+    "INTERLOCK_TOPICS",
+    "BenchNode",
+    "BenchNodeParams",
+    "SetpointGenerator",
+    "main",
+    "quaternion_from_roll_pitch",
+    "smoothstep",
 ]
-#: Parameters fixed at start-up (changing them needs a restart).
-READ_ONLY = (
-    "interlock",
-    "interlock_topics",
-    "interlock_timeout_s",
-    "port",
-    "baud",
-    "emulate",
-    "setpoint_rate_hz",
-    "telemetry_timeout_s",
-    "hinge_radius_m",
-    "orientation_stddev_rad",
-    "gyro_stddev_rad_s",
-    "accel_stddev_m_s2",
+
+#: The node's graph (README "## Interface", checked against the running node).
+INTERFACE = np_.NodeInterface(
+    name="bench_node",
+    parameters=BenchNodeParams,
+    subscribes={
+        contract.STOP_TOPIC: "std_msgs/msg/Bool",
+        **{
+            t: "std_msgs/msg/Bool (interlock_topics, with interlock:=true)"
+            for t in INTERLOCK_TOPICS
+        },
+    },
+    publishes={
+        contract.topic("bench_joint_states"): "sensor_msgs/msg/JointState",
+        contract.topic("bench_imu"): "sensor_msgs/msg/Imu",
+        contract.topic("diagnostics"): "diagnostic_msgs/msg/DiagnosticArray",
+        contract.STOP_TOPIC: "std_msgs/msg/Bool",
+    },
+    services={
+        "/bench_node/home": "std_srvs/srv/Trigger",
+        "/bench_node/start": "std_srvs/srv/Trigger",
+        "/bench_node/stop": "std_srvs/srv/Trigger",
+    },
 )
 
 
@@ -136,95 +139,47 @@ class BenchNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("bench_node", **kwargs)  # type: ignore[arg-type]  # Node's own keyword arguments
-        self._declare_parameters()
         try:
-            baud, rate = self._read_startup_parameters()
+            self.params = p = np_.declare(self, BenchNodeParams)
+            self._read_startup_parameters()
         except ValueError:
             super().destroy_node()  # nothing was opened; main() reports the reason
             raise
-        gp = self.get_parameter
         self._var = ImuVariances(
-            float(gp("orientation_stddev_rad").value) ** 2,
-            float(gp("gyro_stddev_rad_s").value) ** 2,
-            float(gp("accel_stddev_m_s2").value) ** 2,
+            p.orientation_stddev_rad**2, p.gyro_stddev_rad_s**2, p.accel_stddev_m_s2**2
         )
-        self.gen = SetpointGenerator(self.cfg, float(gp("fade_s").value))
+        self.gen = SetpointGenerator(self.cfg, p.fade_s)
         self._lock = threading.Lock()
         self._profile_t0: float | None = None
 
         self.emulator: DueEmulator | None = None
-        port = str(gp("port").value)
-        if bool(gp("emulate").value):
-            port = self._start_emulator()
+        port = self._start_emulator() if p.emulate else p.port
 
         self.pub_js = self.create_publisher(
             JointState, contract.topic("bench_joint_states"), CONTROL_QOS
         )
         self.pub_imu = self.create_publisher(Imu, contract.topic("bench_imu"), CONTROL_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
-        self.link = self._make_link(port, baud)
-        self.guard = RigGuard(
-            self,
-            self.link,
-            [str(t) for t in gp("interlock_topics").value] if gp("interlock").value else None,
-            float(gp("interlock_timeout_s").value),
-            float(gp("interlock_grace_s").value),
-        )
+        self.link = self._make_link(port, p.baud)
+        topics = list(p.interlock_topics) if p.interlock else None
+        self.guard = RigGuard(self, self.link, topics, p.interlock_timeout_s, p.interlock_grace_s)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_service(Trigger, "~/home", self._srv("HOME"))
         self.create_service(Trigger, "~/stop", self._srv("STOP"))
         self.create_service(Trigger, "~/start", self._srv("START"))
-        self.create_timer(1.0 / rate, self._on_setpoint_timer)
-        self.create_timer(float(gp("diagnostics_period_s").value), self._on_diagnostics)
+        self.create_timer(1.0 / p.setpoint_rate_hz, self._on_setpoint_timer)
+        self.create_timer(p.diagnostics_period_s, self._on_diagnostics)
         self.link.start()
 
-    def _declare_parameters(self) -> None:
-        """Every parameter of the node, with its default."""
-        d = profiles.ProfileConfig()
-        declare = self.declare_parameter
-        declare(
-            "port", DEFAULT_PORT, ParameterDescriptor(description="Due serial port (udev name)")
-        )
-        declare("baud", 115200, ParameterDescriptor(description="never 1200 (erases the Due)"))
-        declare("emulate", False, ParameterDescriptor(description="in-process pty Due emulator"))
-        declare("setpoint_rate_hz", 100.0)
-        declare("hinge_radius_m", d.geometry.hinge_radius_m)
-        for pname, fname in PROFILE_PARAMS.items():
-            declare(pname, getattr(d, fname))
-        declare("fade_s", 1.0)
-        declare("auto_start", True)
-        declare("auto_home", True)
-        declare("resume_after_reconnect", False)
-        declare("reconnect_period_s", 0.5)
-        declare(
-            "telemetry_timeout_s",
-            0.5,
-            ParameterDescriptor(description="older Due telemetry stops the setpoint stream"),
-        )
-        declare("diagnostics_period_s", 1.0)
-        declare("orientation_stddev_rad", 0.002)
-        declare("gyro_stddev_rad_s", 0.0017)
-        declare("accel_stddev_m_s2", 0.03)
-        declare("emulator_homing_s", 0.5)
-        declare("interlock", True, ParameterDescriptor(description="move only when ready"))
-        declare("interlock_topics", list(INTERLOCK_TOPICS))
-        declare("interlock_timeout_s", 2.0)
-        declare("interlock_grace_s", 0.5)
-
-    def _read_startup_parameters(self) -> tuple[int, float]:
-        """Validate the baud rate, the setpoint rate, the geometry and the profile (sets
-        ``geometry`` and ``cfg``); ValueError names what is wrong."""
-        gp = self.get_parameter
-        baud = check_baud(int(gp("baud").value))  # never 1200: erases the Due
-        rate = float(gp("setpoint_rate_hz").value)
-        if not 1.0 <= rate <= 500.0:
-            raise ValueError(f"setpoint_rate_hz must be in [1, 500], got {rate}")
-        self.geometry = profiles.BenchGeometry(hinge_radius_m=float(gp("hinge_radius_m").value))
+    def _read_startup_parameters(self) -> None:
+        """The geometry and the profile from the parameters (sets ``geometry`` and ``cfg``);
+        ValueError names what is wrong."""
+        p = self.params
+        self.geometry = profiles.BenchGeometry(hinge_radius_m=p.hinge_radius_m)
         self.cfg = self._profile_from(
-            {p: gp(p).value for p in PROFILE_PARAMS},
+            {name: getattr(p, name) for name in PROFILE_PARAMS},
             profiles.ProfileConfig(geometry=self.geometry),
         )
-        return baud, rate
 
     def _start_emulator(self) -> str:
         """Start the in-process Due emulator (``emulate:=true``); returns its port."""
@@ -232,7 +187,7 @@ class BenchNode(Node):
 
         self.emulator = emulator = DueEmulator(
             KinematicBench(self.geometry),
-            homing_time_s=float(self.get_parameter("emulator_homing_s").value),
+            homing_time_s=self.params.emulator_homing_s,
         ).start()
         port = emulator.port
         self.get_logger().info(f"emulate: using the in-process Due emulator at {port}")
@@ -240,19 +195,19 @@ class BenchNode(Node):
 
     def _make_link(self, port: str, baud: int) -> BenchLink:
         """The Due link with the parameters' reconnect and telemetry settings (not started)."""
-        gp = self.get_parameter
+        p = self.params
         link = BenchLink(
             port,
             baud,
             profile=self.cfg,
             on_telemetry=self._on_telemetry,
             on_event=self._on_link_event,
-            auto_home=bool(gp("auto_home").value),
-            resume_after_reconnect=bool(gp("resume_after_reconnect").value),
-            reconnect_period_s=float(gp("reconnect_period_s").value),
-            telemetry_timeout_s=float(gp("telemetry_timeout_s").value),
+            auto_home=p.auto_home,
+            resume_after_reconnect=p.resume_after_reconnect,
+            reconnect_period_s=p.reconnect_period_s,
+            telemetry_timeout_s=p.telemetry_timeout_s,
         )
-        link.want_running = bool(gp("auto_start").value)
+        link.want_running = p.auto_start
         return link
 
     # ------------------------------------------------------------------ guard
@@ -303,15 +258,16 @@ class BenchNode(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changes = {}
-        for p in params:
-            if p.name in READ_ONLY:
-                return SetParametersResult(
-                    successful=False, reason=f"{p.name} is fixed at start-up; restart the node"
-                )
-            if p.name == "fade_s":
-                if not isinstance(p.value, int | float) or p.value < 0:
-                    return SetParametersResult(successful=False, reason="fade_s must be >= 0")
-                self.gen.fade_s = float(p.value)
+        for p in params:  # read-only ones ROS refuses itself (node_params descriptors)
+            if p.name in ("fade_s", "interlock_grace_s"):
+                if np_.non_negative(p.value) is not None:
+                    return SetParametersResult(
+                        successful=False, reason=f"{p.name} must be a finite number >= 0"
+                    )
+                if p.name == "fade_s":
+                    self.gen.fade_s = float(p.value)
+                else:
+                    self.guard.grace_s = float(p.value)
             if p.name in PROFILE_PARAMS:
                 changes[p.name] = p.value
         if not changes:

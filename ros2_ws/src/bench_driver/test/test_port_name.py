@@ -9,7 +9,6 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[4]
 RULES = REPO / "docker" / "udev" / "99-doggo.rules"
 RIG_LAUNCH = REPO / "ros2_ws" / "src" / "doggo_policy" / "launch" / "rig.launch.xml"
-NODE = Path(__file__).resolve().parents[1] / "bench_driver" / "bench_node.py"
 DUE_NATIVE = ("2341", "003e")
 
 
@@ -27,14 +26,12 @@ def udev_symlinks() -> dict[str, tuple[str, str]]:
 
 
 def node_default_port() -> str:
-    """The default of bench_node's ``port`` parameter (read from the source, no rclpy)."""
-    src = NODE.read_text()
-    m = re.search(r'declare\(\s*"port",\s*("[^"]*"|\w+)', src)
-    assert m, "bench_node declares no port parameter"
-    value = m.group(1)
-    if not value.startswith('"'):
-        value = re.search(rf"^{value}\s*=\s*(\"[^\"]*\")", src, re.M).group(1)
-    return value.strip('"')
+    """The default of bench_node's ``port`` parameter (its declaration, no rclpy)."""
+    from bench_driver.bench_params import BenchNodeParams
+    from doggo_policy import node_params
+
+    (port,) = [f.default for f in node_params.fields(BenchNodeParams) if f.name == "port"]
+    return port
 
 
 def test_udev_names_the_due_native_port() -> None:
