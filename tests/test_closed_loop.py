@@ -151,6 +151,31 @@ def test_closed_loop_matches_evaluate_and_records_every_period(ros, policy_path,
     assert abs(tm["eta_pf_percent"] - ref.eta_pf) < 2.0, (tm, ref)
 
     _check_bag_records_every_period(bag)
+    _check_the_rig_loop_reads_the_bag(bag, policy_path, tm, ref, tmp_path)
+
+
+def _check_the_rig_loop_reads_the_bag(bag: Path, policy: Path, tm: dict, ref, tmp: Path) -> None:
+    """The recorder's bag, written over DDS, through the rig-data loop (docs/rig.md, section 8):
+    ``analyze`` gives the tilts the monitor saw over DDS and evaluate saw in process (0.05 deg:
+    the issue's bound), and ``replay`` on the sim's own model stays near the recorded trunk.
+    The run's 5 % observation noise is not replayed, and at 0.27 deg of mean tilt the trunk's
+    wiggle is mostly that noise's (correlation about 0.5 here), so the bound is on the size of
+    the difference (0.12 deg RMS and 0.6 pp seen) rather than on its shape."""
+    from doggo_sim.rig_data.analyze import main as analyze
+    from doggo_sim.rig_data.bag_reader import read_bag
+    from doggo_sim.rig_data.replay import replay_report
+    from doggo_sim.rig_data.sim_params import SimParams
+    from doggo_sim.rig_data.sim_run import policy_controller
+
+    out = tmp / "analysis"
+    assert analyze([str(bag), "--skip-s", "0", "--out-dir", str(out), "--no-figures"]) == 0
+    tilts = json.loads((out / "analysis.json").read_text())["bags"][0]["tilts"]
+    assert tilts["robot"]["mean_deg"] == pytest.approx(tm["mean_tilt_robot_deg"], abs=0.05)
+    assert tilts["robot"]["mean_deg"] == pytest.approx(ref.mean_tilt_deg, abs=0.05)
+    assert tilts["bench"]["mean_deg"] == pytest.approx(ref.mean_bench_tilt_deg, abs=0.05)
+    gap = replay_report(read_bag(bag), SimParams(), policy_controller(str(policy)), 0.5)
+    assert gap["tilt_rms_diff_rad"] < math.radians(0.25), gap
+    assert abs(gap["eta_pf_diff_pp"]) < 2.0, gap
 
 
 # -------------------------------------------------------------------------------------------
