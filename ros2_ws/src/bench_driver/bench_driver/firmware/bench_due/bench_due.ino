@@ -16,6 +16,15 @@
  * control step has not run for BENCH_CONTROL_STALL_MS (fault CONTROL_STALL once it runs
  * again), and the hardware watchdog resets the board after BENCH_WATCHDOG_MS.
  *
+ * The hardware e-stop (PIN_ESTOP) has its own edge interrupt; the step ISR brakes every axis
+ * once it has read pressed for BENCH_ESTOP_DEBOUNCE_MS (a hung loop too), and the host
+ * relays the ESTOP fault to the whole rig (/rig/stop).  Limit switches are debounced too.
+ *
+ * Tabs (one sketch; Arduino concatenates the .ino files, this one first, then alphabetically):
+ * bench_config.h (build options, pins, mechanics), bench_due.h (shared types, prototypes),
+ * imu.ino (Gyro B), motion.ino (step ISR, motion law), state_machine.ino (control step: e-stop,
+ * switches, homing, comm watchdog, stall recovery), usb_protocol.ino (frames, commands).
+ *
  * The protocol (framing, ids, payload structs, CRC, limits) comes from protocol_generated.h,
  * generated from bench_driver/protocol_spec.json: never hard-code protocol numbers here.
  * See ros2_ws/src/bench_driver/PROTOCOL.md.
