@@ -30,7 +30,13 @@ odrive:
   # calib_scan_distance_rad: encoder offset calibration run at start-up when the encoder is
   # not ready (after every power-up); default 4 pi rad electrical: each link turns up to 27 deg
   # either way (doggo_hw README, "Start-up calibration"), so the legs must hang free.
+  # calib_range: the firmware's CPR / pole-pair check of that scan (encoder.cpp): default
+  # 0.02 x 16 pi / calib_scan_distance_rad (0.08 at 4 pi), the slack the firmware allows at
+  # its own 16 pi scan (odrive_config.calib_range_for; docs/hardware.md).
   hold_mode: last             # hold the last target ("last") or contract nominal ("nominal")
+  safe_state: damped          # after holding, and at once when another board faults:
+                              # "damped" (closed loop, velocity 0: no stiffness) or "idle"
+  damped_current_limit_a: 10.0  # motor.config.current_lim while damped (<= current_limit_a)
   joints:
     front_left_alpha:  {serial: "FFFF00000000", axis: 0, direction: 1, zero_offset_turns: 0.0}
     front_left_beta:   {serial: "FFFF00000000", axis: 1, direction: 1, zero_offset_turns: 0.0}

@@ -48,6 +48,40 @@ POLE_PAIRS = 11
 #: ``encoder.config.calib_scan_distance`` [rad electrical] of the start-up offset calibration:
 #: a quarter of the firmware's 16 pi (``encoder.hpp``), see :func:`offset_calibration_travel_deg`.
 CALIB_SCAN_DISTANCE_RAD = 4.0 * math.pi
+#: The firmware's defaults (``encoder.hpp``): ``calib_range`` 0.02 at a 16 pi scan.
+FIRMWARE_CALIB_RANGE = 0.02
+FIRMWARE_CALIB_SCAN_DISTANCE_RAD = 16.0 * math.pi
+#: [rad electrical] How far the rotor's lag behind the scanning field may differ between the
+#: scan's start and end (gravity on the hanging leg changing as the link turns, cogging, the
+#: belt taking up slack) before the CPR check fails: what the firmware's defaults allow,
+#: 0.02 x 16 pi = 1.01 rad (29 counts at 2000 CPR and 11 pole pairs).
+CALIB_SLACK_ELEC_RAD = FIRMWARE_CALIB_RANGE * FIRMWARE_CALIB_SCAN_DISTANCE_RAD
+
+
+def calib_range_for(
+    scan_distance_rad: float, slack_elec_rad: float = CALIB_SLACK_ELEC_RAD
+) -> float:
+    """``encoder.config.calib_range`` that tolerates ``slack_elec_rad`` of lag change.
+
+    fw-v0.5.4 ``encoder.cpp`` ``Encoder::run_offset_calibration`` fails with
+    ``ENCODER_ERROR_CPR_POLEPAIRS_MISMATCH`` when the counts of the forward scan differ from
+    ``scan / (pole_pairs · 2π / cpr)`` by more than ``calib_range`` of it.  A lag change of
+    ``δ`` rad electrical is ``δ · cpr / (2π · pole_pairs)`` counts, so the relative error is
+    ``δ / scan``, whatever the CPR and pole pairs: a 4x shorter scan needs a 4x wider range
+    for the same slack.
+    """
+    return slack_elec_rad / scan_distance_rad
+
+
+#: ``encoder.config.calib_range`` of the start-up scan: 0.08 at 4 pi (±29 counts of 364).  It
+#: still catches a wrong pole-pair count (7 instead of 11: 57 % off) or AS5047P resolution
+#: (1600 or 2400 instead of 2000: 20 %), not 2048 instead of 2000 (2.4 %): docs/hardware.md
+#: says how the encoder's CPR is confirmed.
+CALIB_RANGE = calib_range_for(CALIB_SCAN_DISTANCE_RAD)
+#: ``motor.config.current_lim`` [A] in the damped safe state (zero stiffness, damping only):
+#: link torque at most 3 x 10 A x 8.27/340 = 0.73 N·m, a leg a person can move.
+DAMPED_CURRENT_LIMIT_A = 10.0
+SAFE_STATES = ("damped", "idle")
 
 #: Axis flags (path below ``axisN``) the rig depends on, all off (fw-v0.5.4 ``axis.hpp``,
 #: ``encoder.hpp``): no index (``use_index`` adds an index search to the full calibration and
@@ -105,7 +139,10 @@ class ODriveConfig:
     rearm_ramp_s: float = 1.0  #: after a re-arm, ramp from the measured pose to the command
     error_check_period_s: float = 0.5  #: full error scan period while connected
     calib_scan_distance_rad: float = CALIB_SCAN_DISTANCE_RAD  #: offset calibration scan
+    calib_range: float = CALIB_RANGE  #: encoder.config.calib_range of that scan
     hold_mode: str = "last"  #: "last" command (or pose at arming) or contract "nominal"
+    safe_state: str = "damped"  #: after holding: "damped" (zero stiffness) or "idle" (limp)
+    damped_current_limit_a: float = DAMPED_CURRENT_LIMIT_A  #: current_lim while damped
     serials_are_placeholders: bool = False  #: true in the shipped default file
 
     def boards(self) -> dict[str, tuple[AxisConfig, ...]]:
@@ -288,6 +325,21 @@ def _parse_modes(raw: Mapping[str, Any], defaults: ODriveConfig, where: str) -> 
     return int(control_mode), int(input_mode)
 
 
+def _parse_safe_state(
+    raw: Mapping[str, Any], defaults: ODriveConfig, current: float, where: str
+) -> tuple[str, float]:
+    """``safe_state`` and ``damped_current_limit_a`` (at most ``current_limit_a``)."""
+    safe = raw.get("safe_state", defaults.safe_state)
+    if safe not in SAFE_STATES:
+        raise ConfigError(f"{where}.safe_state: must be one of {SAFE_STATES}, got {safe!r}")
+    damped = _positive(raw, "damped_current_limit_a", defaults.damped_current_limit_a, where)
+    if damped > current:
+        raise ConfigError(
+            f"{where}.damped_current_limit_a: {damped} A exceeds current_limit_a {current} A"
+        )
+    return str(safe), damped
+
+
 def _parse_limits(
     raw: Mapping[str, Any], defaults: ODriveConfig, where: str
 ) -> tuple[float, str, float, bool]:
@@ -323,6 +375,10 @@ def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
     axes = _parse_joints(raw, where)
     control_mode, input_mode = _parse_modes(raw, defaults, where)
     current, hold_mode, cycle, placeholders = _parse_limits(raw, defaults, where)
+    safe_state, damped_current = _parse_safe_state(raw, defaults, current, where)
+    calib_range = _positive(raw, "calib_range", defaults.calib_range, where)
+    if calib_range >= 1.0:
+        raise ConfigError(f"{where}.calib_range: must be < 1 (relative), got {calib_range}")
 
     def pos(key: str) -> float:
         return _positive(raw, key, getattr(defaults, key), where)
@@ -342,7 +398,10 @@ def parse_config(data: Mapping[str, Any]) -> ODriveConfig:
         rearm_ramp_s=pos("rearm_ramp_s"),
         error_check_period_s=pos("error_check_period_s"),
         calib_scan_distance_rad=pos("calib_scan_distance_rad"),
+        calib_range=calib_range,
         hold_mode=hold_mode,
+        safe_state=safe_state,
+        damped_current_limit_a=damped_current,
         serials_are_placeholders=placeholders,
     )
 

@@ -3,7 +3,8 @@
 Publishes ``/joint_states`` (contract joints by name: rad, rad/s, N·m link side; NaN for a
 board that is not being read) and ``/diagnostics`` (one status per board: state, decoded
 errors, achieved cycle rate, age of the last completed cycle: a board whose worker is stuck
-in a USB read is ERROR however healthy its last state was).  Subscribes ``/joint_commands``
+in a USB read is ERROR however healthy its last state was; an armed board cycling slower than
+``contract.CONTROL_RATE_HZ`` is at least WARN, naming its rate and USB round trips).  Subscribes ``/joint_commands``
 (sensor_msgs/JointState position targets by name: a message missing a contract joint or
 holding a non-finite position is rejected whole; values are clamped to the contract limits).
 ``/odrive_node/ready`` (std_msgs/Bool, transient local, ``contract.ODRIVE_READY_TOPIC``): true
@@ -18,14 +19,7 @@ multi-threaded executor (:func:`make_executor`) ``/joint_states`` keeps publishi
 USB, udev rule, the serials in the config), repeated while they stay missing; the search goes
 on in the background.
 
-Parameters:
-  ``config`` (str): ODrive YAML; default the installed ``share/doggo_hw/config/odrive.yaml``
-      (ament index) or the source tree's copy.
-  ``publish_rate_hz`` (float): /joint_states rate, default ``contract.CONTROL_RATE_HZ``.
-  ``emulate`` (bool, default false): use emulated boards (doggo_hw.odrive_emulator) with the
-      config's serials instead of USB, so the node runs without hardware.
-  ``emulate_latency_s`` (float, default 0.0003): per-access latency of the emulated boards.
-  ``diagnostics_rate_hz`` (float, default 1.0).
+Parameters: :class:`ODriveNodeParams` (the package README's "Interface" lists them).
 
 From Python, :func:`create_node` takes any finder (e.g. an ``EmulatedRig`` whose boards are
 backed by a physics simulator).
@@ -37,6 +31,7 @@ import math
 import signal
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -52,6 +47,8 @@ from doggo_hw.odrive_bridge import BoardState, BoardStatus, Finder, ODriveBridge
 from doggo_hw.odrive_config import ODriveConfig, default_config_path, load_config
 from doggo_hw.odrive_emulator import EmulatedRig
 from doggo_policy import contract
+from doggo_policy import node_params as np_
+from doggo_policy.node_params import param
 from doggo_policy.ros_util import (
     CONTROL_QOS,
     ERROR,
@@ -66,6 +63,7 @@ from doggo_policy.ros_util import (
 _LEVEL = {
     BoardState.ACTIVE: OK,
     BoardState.HOLD: WARN,
+    BoardState.DAMPED: WARN,
     BoardState.IDLE: WARN,
     BoardState.SEARCHING: ERROR,
     BoardState.CALIBRATING: WARN,
@@ -87,15 +85,35 @@ def command_from_joint_state(msg: JointState) -> tuple[list[float] | None, str]:
     return list(positions), ""
 
 
+#: Cycles a board must have completed before its rate is judged (the rate of a few is noise).
+RATE_MIN_CYCLES = 20
+
+
+def slow_cycle_message(st: BoardStatus, needed_hz: float = contract.CONTROL_RATE_HZ) -> str:
+    """Why a connected, armed board's cycle is too slow for the policy, or ""."""
+    armed = st.state in (BoardState.ACTIVE, BoardState.HOLD, BoardState.DAMPED)
+    if not (st.connected and armed and st.cycles >= RATE_MIN_CYCLES and st.cycle_rate_hz > 0):
+        return ""
+    if st.cycle_rate_hz >= needed_hz:
+        return ""
+    return (
+        f"cycle rate {st.cycle_rate_hz:.0f} Hz below the policy's {needed_hz:.0f} Hz "
+        f"({st.accesses_per_cycle:.0f} USB round trips of {st.io_time_ms:.1f} ms in all)"
+    )
+
+
 def board_diagnostic(st: BoardStatus, leg_names: Sequence[str]):
-    """DiagnosticStatus of one board."""
+    """DiagnosticStatus of one board (WARN at least when its cycle is slower than the policy's
+    ``contract.CONTROL_RATE_HZ``)."""
     values = {
         "state": st.state.value,
         "reason": st.reason,
         "connected": st.connected,
         "errors": "; ".join(st.errors) or "none",
         "cycle_rate_hz": f"{st.cycle_rate_hz:.1f}",
+        "needed_rate_hz": f"{contract.CONTROL_RATE_HZ:.1f}",
         "io_time_ms": f"{st.io_time_ms:.2f}",
+        "accesses_per_cycle": f"{st.accesses_per_cycle:.1f}",
         "cycles": st.cycles,
         "reconnects": st.reconnects,
         "last_cycle_age_s": f"{st.last_cycle_age_s:.3f}",
@@ -107,6 +125,11 @@ def board_diagnostic(st: BoardStatus, leg_names: Sequence[str]):
     if st.connected and not st.healthy and level != ERROR:
         level = ERROR
         message = f"stuck: no completed cycle for {st.last_cycle_age_s:.1f} s (USB read blocked?)"
+    slow = slow_cycle_message(st)
+    if slow and level == OK:
+        level, message = WARN, slow
+    elif slow:
+        message += f"; {slow}"
     legs = "/".join(leg_names)
     return diagnostic_status(
         f"odrive_node: ODrive {st.serial} ({legs})",
@@ -132,34 +155,62 @@ def missing_boards_message(serials: Sequence[str], config_path: str) -> str:
     )
 
 
+@dataclass(frozen=True)
+class ODriveNodeParams:
+    """``odrive_node``'s parameters (the hardware settings are in the ODrive YAML)."""
+
+    config: str = param(
+        "",
+        "ODrive YAML; empty: the installed share/doggo_hw/config/odrive.yaml (ament index), "
+        "else the source tree's copy",
+    )
+    publish_rate_hz: float = param(
+        contract.CONTROL_RATE_HZ, "/joint_states rate", unit="Hz", check=np_.positive
+    )
+    emulate: bool = param(
+        False,
+        "emulated boards (doggo_hw.odrive_emulator) with the config's serials instead of USB",
+    )
+    emulate_latency_s: float = param(
+        0.0003,
+        "time of one fibre access of the emulated boards (the real full-speed link: about "
+        "odrive_emulator.USB_FULL_SPEED_ACCESS_S = 0.001 s, an assumption)",
+        unit="s",
+        check=np_.non_negative,
+    )
+    diagnostics_rate_hz: float = param(1.0, "/diagnostics rate", unit="Hz", check=np_.positive)
+    ready_period_s: float = param(
+        0.5, "republish period of /odrive_node/ready", unit="s", check=np_.positive
+    )
+
+
+#: The node's graph (README "## Interface").
+INTERFACE = np_.NodeInterface(
+    name="odrive_node",
+    parameters=ODriveNodeParams,
+    subscribes={
+        contract.topic("joint_commands"): "sensor_msgs/msg/JointState",
+        contract.STOP_TOPIC: "std_msgs/msg/Bool",
+    },
+    publishes={
+        contract.topic("joint_states"): "sensor_msgs/msg/JointState",
+        contract.topic("diagnostics"): "diagnostic_msgs/msg/DiagnosticArray",
+        contract.ODRIVE_READY_TOPIC: "std_msgs/msg/Bool",
+    },
+    services={"/odrive_node/clear_errors": "std_srvs/srv/Trigger"},
+)
+
+
 class ODriveNode(Node):
     """The ROS face of :class:`~doggo_hw.odrive_bridge.ODriveBridge`."""
 
     def __init__(self, finder: Finder | None = None, **node_kwargs) -> None:
         super().__init__("odrive_node", **node_kwargs)
-        self.declare_parameter("config", "")
-        self.declare_parameter("publish_rate_hz", contract.CONTROL_RATE_HZ)
-        self.declare_parameter("emulate", False)
-        self.declare_parameter("emulate_latency_s", 0.0003)
-        self.declare_parameter("diagnostics_rate_hz", 1.0)
-        self.declare_parameter("ready_period_s", 0.5)
-        path = self.get_parameter("config").value or str(default_config_path())
+        self.params = np_.declare(self, ODriveNodeParams)
+        path = self.params.config or str(default_config_path())
         self.config: ODriveConfig = load_config(path)
         self.rig: EmulatedRig | None = None
-        if finder is None:
-            if self.get_parameter("emulate").value:
-                self.rig = EmulatedRig(
-                    self.config.boards().keys(),
-                    latency_s=float(self.get_parameter("emulate_latency_s").value),
-                )
-                finder = self.rig.finder
-                self.get_logger().info("emulate:=true: using emulated ODrive boards")
-            else:
-                finder = usb_finder
-                if self.config.serials_are_placeholders:
-                    self.get_logger().warning(
-                        f"{path} still has placeholder serials: no real board will match"
-                    )
+        finder = self._finder(finder, path)
         self.get_logger().info(f"ODrive config {path}: boards {list(self.config.boards())}")
         self.config_path = path
         self._started = time.monotonic()
@@ -167,13 +218,42 @@ class ODriveNode(Node):
         self._missing_logged = -math.inf
         self.rejected = 0
         self.bridge = ODriveBridge(self.config, finder, logger=self.get_logger())
+        self._ready: bool | None = None
+        self._ready_sent = -math.inf
+        self._legs = {
+            s: sorted({a.joint.rsplit("_", 1)[0] for a in axes})
+            for s, axes in self.config.boards().items()
+        }
+        self._make_interfaces()
+        self.bridge.start()
+
+    def _finder(self, finder: Finder | None, path: str) -> Finder:
+        """The given finder, the emulated rig's (``emulate``) or USB."""
+        if finder is not None:
+            return finder
+        if self.params.emulate:
+            self.rig = EmulatedRig(
+                self.config.boards().keys(), latency_s=self.params.emulate_latency_s
+            )
+            self.get_logger().info("emulate:=true: using emulated ODrive boards")
+            return self.rig.finder
+        if self.config.serials_are_placeholders:
+            self.get_logger().warning(
+                f"{path} still has placeholder serials: no real board will match"
+            )
+        return usb_finder
+
+    def _make_interfaces(self) -> None:
+        """Publishers, subscriptions, the service and the timers (``INTERFACE``)."""
         self.state_pub = self.create_publisher(
             JointState, contract.topic("joint_states"), CONTROL_QOS
         )
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
+        self.ready_pub = self.create_publisher(Bool, contract.ODRIVE_READY_TOPIC, LATCHED_QOS)
         self.create_subscription(
             JointState, contract.topic("joint_commands"), self._on_command, CONTROL_QOS
         )
+        self.create_subscription(Bool, contract.STOP_TOPIC, self._on_rig_stop, CONTROL_QOS)
         # Its own callback group: a clear waits up to 2 s for the boards, and with the
         # executor of make_executor() the state timer keeps publishing meanwhile.
         self.create_service(
@@ -182,22 +262,10 @@ class ODriveNode(Node):
             self._on_clear_errors,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
-        rate = float(self.get_parameter("publish_rate_hz").value)
-        self.create_timer(1.0 / rate, self._publish_states)
-        diag_rate = float(self.get_parameter("diagnostics_rate_hz").value)
-        self.create_timer(1.0 / diag_rate, self._publish_diagnostics)
+        self.create_timer(1.0 / self.params.publish_rate_hz, self._publish_states)
+        self.create_timer(1.0 / self.params.diagnostics_rate_hz, self._publish_diagnostics)
         self.create_timer(0.5, self._report_missing)
-        self.ready_pub = self.create_publisher(Bool, contract.ODRIVE_READY_TOPIC, LATCHED_QOS)
-        self._ready: bool | None = None
-        self._ready_sent = -math.inf
-        self._ready_period_s = float(self.get_parameter("ready_period_s").value)
         self.create_timer(0.05, self._publish_ready)
-        self.create_subscription(Bool, contract.STOP_TOPIC, self._on_rig_stop, CONTROL_QOS)
-        self._legs = {
-            s: sorted({a.joint.rsplit("_", 1)[0] for a in axes})
-            for s, axes in self.config.boards().items()
-        }
-        self.bridge.start()
 
     def _on_command(self, msg: JointState) -> None:
         targets, why = command_from_joint_state(msg)
@@ -242,7 +310,7 @@ class ODriveNode(Node):
     def _publish_ready(self) -> None:
         """``/odrive_node/ready`` on every change and every ``ready_period_s``."""
         ready, now = self.boards_ready(), time.monotonic()
-        if ready != self._ready or now - self._ready_sent >= self._ready_period_s:
+        if ready != self._ready or now - self._ready_sent >= self.params.ready_period_s:
             if self._ready is not None and ready != self._ready:
                 self.get_logger().info(f"{contract.ODRIVE_READY_TOPIC}: {ready}")
             self.ready_pub.publish(Bool(data=ready))
@@ -275,9 +343,13 @@ class ODriveNode(Node):
         )
         return response
 
+    def stop_tasks(self) -> None:
+        """Stop the bridge's worker threads (every axis idle) before the node is destroyed."""
+        self.bridge.stop()
+
     def destroy_node(self) -> None:
         """Idle every axis, then destroy the node."""
-        self.bridge.stop()
+        self.stop_tasks()
         super().destroy_node()
 
 
@@ -332,9 +404,25 @@ def main(args: list[str] | None = None) -> None:
     except ExternalShutdownException:
         pass
     finally:
-        executor.shutdown(timeout_sec=2.0)
+        stop_executor(executor, node)
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def stop_executor(executor: MultiThreadedExecutor, node: ODriveNode) -> None:
+    """Wait for the callbacks still queued or running in the executor's threads, then shut
+    the executor down and stop the bridge.  ``Executor.shutdown`` (rclpy Jazzy
+    ``executors.py``) destroys the executor's guard condition without waiting for them (its
+    wait is skipped once it has set ``_is_shutdown`` itself), and a callback's handler then
+    triggers that guard: "The following exception was never retrieved: cannot use
+    Destroyable because destruction was requested".  The thread pool of a
+    ``MultiThreadedExecutor`` (``_executor``) is what runs them; nothing spins any more, so no
+    new callback is queued meanwhile."""
+    pool = getattr(executor, "_executor", None)
+    if pool is not None:
+        pool.shutdown(wait=True)
+    executor.shutdown(timeout_sec=2.0)
+    node.stop_tasks()
 
 
 if __name__ == "__main__":

@@ -33,6 +33,21 @@ calibration fail with ``ENCODER_ERROR_INDEX_NOT_FOUND_YET``; a ``startup_*`` fla
 state at every boot (fw-v0.5.4 ``axis.cpp`` ``run_state_machine_loop``).  Every written value
 is read back before the calibration; a difference is exit code 5 and nothing is saved.
 
+Regenerated current: ``config.dc_max_negative_current`` = -5 A.  fw-v0.5.4 ``low_level.cpp``
+``update_brake_current`` disarms everything with ``ODRIVE_ERROR_DC_BUS_OVER_REGEN_CURRENT``
+when the bus current (the motors' plus the brake resistor's) goes below it; the firmware's
+-0.01 A (``odrive_main.h``) trips on any regeneration the resistor does not absorb.  -5 A
+lets up to 5 A flow back into a supply that can sink it (a battery); on a bench supply that
+cannot, set it back to -0.01 A so that the resistor takes it all.  Regeneration raises the
+bus voltage: ``ODrive::do_fast_checks`` (``main.cpp``) trips ``ODRIVE_ERROR_DC_BUS_OVER_VOLTAGE``
+above ``config.dc_bus_overvoltage_trip_level``, 1.07 × the board's rating (25.68 V on a 24 V
+board), only 0.48 V above a full 6S pack (6 × 4.2 V = 25.2 V).  With ``--apply`` the tool
+reads ``vbus_voltage`` and the trip level and warns when the margin is below
+:data:`OVERVOLTAGE_MARGIN_V`.
+
+``--serial`` accepts the serial as odrivetool prints it or with a ``0x`` prefix, in either
+case, with or without leading zeros (``odrive_config.normalize_serial``).
+
 Exit codes: 0 done (or dry run), 1 board not found, 2 calibration failed, 3
 ``save_configuration`` refused (an axis is armed), 4 board lost during the set-up, 5 a value
 read back differs from the one written.
@@ -52,8 +67,11 @@ from collections.abc import Sequence
 from typing import Any
 
 from doggo_hw.odrive_config import (
+    CALIB_RANGE,
     CALIB_SCAN_DISTANCE_RAD,
+    ConfigError,
     expected_axis_settings,
+    normalize_serial,
     setting_matches,
 )
 from doggo_policy.actuator import CONTROL_MODE_POSITION_CONTROL, ODRIVE
@@ -64,6 +82,12 @@ AXIS_STATE_UNDEFINED = 0
 AXIS_STATE_IDLE = 1
 AXIS_STATE_FULL_CALIBRATION_SEQUENCE = 3
 EXIT_NOT_FOUND, EXIT_CALIBRATION, EXIT_SAVE_REFUSED, EXIT_LOST, EXIT_READBACK = 1, 2, 3, 4, 5
+#: [A] ``config.dc_max_negative_current`` (see the module docstring).
+DC_MAX_NEGATIVE_CURRENT_A = -5.0
+#: [V] Warn when the bus is closer than this to the over-voltage trip: 5 A of regeneration
+#: into a pack of 0.1 ohm internal resistance (an assumed figure for a small 6S LiPo) lifts
+#: the bus by 0.5 V, and a fully charged pack sits 0.48 V below a 24 V board's trip.
+OVERVOLTAGE_MARGIN_V = 1.0
 
 
 def plan(brake_resistance: float | None = None, brake_resistor: bool = True) -> dict[str, Any]:
@@ -71,7 +95,7 @@ def plan(brake_resistance: float | None = None, brake_resistor: bool = True) -> 
     settings: dict[str, Any] = {"config.enable_brake_resistor": brake_resistor}
     if brake_resistance is not None:
         settings["config.brake_resistance"] = brake_resistance
-    settings["config.dc_max_negative_current"] = -5.0
+    settings["config.dc_max_negative_current"] = DC_MAX_NEGATIVE_CURRENT_A
     for axis in ("axis0", "axis1"):
         settings.update(
             {
@@ -81,6 +105,7 @@ def plan(brake_resistance: float | None = None, brake_resistor: bool = True) -> 
                 f"{axis}.encoder.config.bandwidth": ODRIVE.encoder_bandwidth,
                 f"{axis}.encoder.config.mode": 0,  # ENCODER_MODE_INCREMENTAL (ABI)
                 f"{axis}.encoder.config.calib_scan_distance": CALIB_SCAN_DISTANCE_RAD,
+                f"{axis}.encoder.config.calib_range": CALIB_RANGE,  # sized for that scan
                 f"{axis}.controller.config.control_mode": CONTROL_MODE_POSITION_CONTROL,
                 f"{axis}.controller.config.input_mode": ODRIVE.input_mode,
                 f"{axis}.controller.config.input_filter_bandwidth": ODRIVE.input_filter_bandwidth,
@@ -141,7 +166,7 @@ def wait_idle(axes: Sequence[Any], timeout_s: float, poll_s: float = 0.1) -> boo
 
 def calibrate(odrv: Any, timeout_s: float) -> str:
     """Full calibration of both axes; returns "" or why it failed (one line)."""
-    from doggo_hw.odrive_bridge import format_error_report, read_error_report
+    from doggo_hw.odrive_errors import format_error_report, read_error_report
 
     odrv.clear_errors()  # also arms the brake resistor (see the module docstring)
     axes = (odrv.axis0, odrv.axis1)
@@ -181,6 +206,26 @@ def _lost_error() -> type[Exception]:
     return odrive.fibre.ObjectLostError
 
 
+def overvoltage_warning(vbus_v: float, trip_v: float) -> str:
+    """A warning when the bus is within :data:`OVERVOLTAGE_MARGIN_V` of the trip, else ""."""
+    margin = trip_v - vbus_v
+    if margin >= OVERVOLTAGE_MARGIN_V:
+        return ""
+    return (
+        f"vbus {vbus_v:.2f} V is {margin:.2f} V below dc_bus_overvoltage_trip_level "
+        f"{trip_v:.2f} V: regeneration (up to {-DC_MAX_NEGATIVE_CURRENT_A:g} A into the supply) "
+        "may trip ODRIVE_ERROR_DC_BUS_OVER_VOLTAGE; charge the pack less (e.g. 4.1 V per cell) "
+        "or use a 48 V board"
+    )
+
+
+def _serial(text: str) -> str:
+    try:
+        return normalize_serial(text, "--serial")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _positive_ohm(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and value > 0.0):
@@ -191,7 +236,9 @@ def _positive_ohm(text: str) -> float:
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     """Command line (see the module docstring)."""
     ap = argparse.ArgumentParser(prog="odrive_setup", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--serial", required=True, help="board serial number (hex string)")
+    ap.add_argument(
+        "--serial", required=True, type=_serial, help="board serial number (hex, any case, 0x ok)"
+    )
     ap.add_argument("--apply", action="store_true", help="write, save and reboot")
     ap.add_argument("--calibrate", action="store_true", help="run motor + encoder calibration")
     ap.add_argument("--timeout", type=float, default=10.0, help="discovery timeout [s]")
@@ -227,12 +274,17 @@ def main(argv: list[str] | None = None, finder: Any = None) -> int:
     if not args.apply:
         print("(dry run: nothing written; add --apply)")
         return 0
-    from doggo_hw.odrive_bridge import discover, usb_finder
+    from doggo_hw.odrive_discovery import discover, usb_finder
 
-    odrv = discover(args.serial.upper(), finder or usb_finder, args.timeout)
+    odrv = discover(args.serial, finder or usb_finder, args.timeout)
     if odrv is None:
         return _fail(EXIT_NOT_FOUND, f"no board with serial {args.serial} within {args.timeout} s")
     try:
+        warning = overvoltage_warning(
+            float(odrv.vbus_voltage), float(odrv.config.dc_bus_overvoltage_trip_level)
+        )
+        if warning:
+            print(f"odrive_setup: WARNING: {warning}", file=sys.stderr)
         apply(odrv, settings)
         wrong = verify(odrv, settings)
         if wrong:

@@ -172,7 +172,7 @@ def test_discovery_timeout_really_returns() -> None:
     assert time.monotonic() - t0 < 0.8
 
 
-def test_missing_board_others_hold_then_idle() -> None:
+def test_missing_board_others_hold_then_damped() -> None:
     cfg = make_config()
     r = Rig(cfg)
     del r.rig.boards[r.serials[2]]  # never plugged in
@@ -181,8 +181,9 @@ def test_missing_board_others_hold_then_idle() -> None:
         wait_until(lambda: states(r.bridge)[0] == BoardState.HOLD, 2.0)
         r.command_for(0.1, TARGET)
         assert r.board(0).snapshot(0)["input_pos"] == pytest.approx(0.0)  # commands ignored
-        wait_until(lambda: states(r.bridge)[0] == BoardState.IDLE, 1.0)
-        wait_until(lambda: r.axis_states(0) == [IDLE, IDLE], 0.1, "requests taken")
+        wait_until(lambda: states(r.bridge)[0] == BoardState.DAMPED, 1.0)
+        assert r.axis_states(0) == [CLOSED, CLOSED]
+        assert r.board(0).snapshot(0)["control_mode"] == enums.CONTROL_MODE_VELOCITY_CONTROL
         assert states(r.bridge)[2] == BoardState.SEARCHING
     finally:
         r.bridge.stop()
@@ -204,8 +205,8 @@ def test_injected_axis_error_idles_board_and_is_decoded(rig: Rig) -> None:
     new = [-0.6] * 8
     r.command_for(0.15, new)
     assert r.board(1).snapshot(0)["input_pos"] == frozen  # nothing sent to the faulted board
-    assert r.board(0).snapshot(0)["input_pos"] == pytest.approx(others_frozen)  # others hold
-    assert states(r.bridge)[0] == BoardState.HOLD
+    assert r.board(0).snapshot(0)["input_pos"] == pytest.approx(others_frozen)  # ignored
+    assert states(r.bridge)[0] == BoardState.DAMPED  # the others damped at once
     # clear_errors re-arms the board; then fresh commands reach everybody again
     result = r.bridge.clear_errors()
     assert result in ({r.serials[1]: "hold"}, {r.serials[1]: "active"})  # armed either way
@@ -271,7 +272,9 @@ def test_bridge_feeds_watchdog_and_usb_stall_trips_it(rig: Rig) -> None:
     r = rig
     feeds = r.board(0).snapshot(0)["feeds"]
     r.command_for(0.5, TARGET)  # well past one watchdog period
-    assert r.board(0).snapshot(0)["feeds"] > feeds + 20
+    # fed every quarter of the 0.3 s timeout (a feed is a USB round trip), not every cycle
+    fed = r.board(0).snapshot(0)["feeds"] - feeds
+    assert 4 <= fed <= 0.5 / (0.25 * 0.3) + 1, fed
     assert r.board(0).snapshot(0)["error"] == 0
     r.board(3).latency_s = 0.4  # a stalled USB link: each access longer than the watchdog
     wait_until(lambda: r.axis_states(3) == [IDLE, IDLE], 2.0, "watchdog expiry")
@@ -280,8 +283,18 @@ def test_bridge_feeds_watchdog_and_usb_stall_trips_it(rig: Rig) -> None:
     assert any("AXIS_ERROR_WATCHDOG_TIMER_EXPIRED" in e for e in r.bridge.status()[3].errors)
 
 
-def test_command_timeout_hold_then_idle_then_rearm(rig: Rig) -> None:
-    r = rig
+@pytest.mark.parametrize("safe_state", ["damped", "idle"])
+def test_command_timeout_hold_then_safe_state_then_rearm(safe_state: str) -> None:
+    r = Rig(make_config(safe_state=safe_state))
+    r.bridge.start()
+    try:
+        _hold_then_safe_state_then_rearm(r, safe_state)
+    finally:
+        r.bridge.stop()
+
+
+def _hold_then_safe_state_then_rearm(r: Rig, safe_state: str) -> None:
+    wait_until(lambda: all(s == BoardState.HOLD for s in states(r.bridge)), 3.0, "armed")
     r.command_until(r.all_active, TARGET, "all active")
     t_last = r.bridge.command().stamp
     wait_until(lambda: all(s == BoardState.HOLD for s in states(r.bridge)), 0.5, "hold")
@@ -289,12 +302,20 @@ def test_command_timeout_hold_then_idle_then_rearm(rig: Rig) -> None:
     held = r.board(2).snapshot(1)["input_pos"]
     assert held == pytest.approx(joint_to_motor_turns(TARGET[5], r.config.axes[5]))
     assert r.axis_states(2) == [CLOSED, CLOSED]
-    wait_until(lambda: all(s == BoardState.IDLE for s in states(r.bridge)), 1.0, "idle")
+    safe = BoardState.DAMPED if safe_state == "damped" else BoardState.IDLE
+    wait_until(lambda: all(s == safe for s in states(r.bridge)), 1.0, safe_state)
     assert time.monotonic() - t_last >= 0.08 + 0.25
-    wait_until(lambda: all(r.axis_states(k) == [IDLE, IDLE] for k in range(4)), 0.1, "taken")
+    axis = CLOSED if safe_state == "damped" else IDLE  # damped: closed loop, velocity 0
+    wait_until(lambda: all(r.axis_states(k) == [axis, axis] for k in range(4)), 0.1, "taken")
+    modes = {r.board(k).snapshot(a)["control_mode"] for k in range(4) for a in (0, 1)}
+    damped = {enums.CONTROL_MODE_VELOCITY_CONTROL}
+    assert modes == (damped if safe_state == "damped" else {enums.CONTROL_MODE_POSITION_CONTROL})
     r.command_for(0.3, [0.0] * 8)
     r.command_until(r.all_active, [0.0] * 8, "all active")
     assert all(r.axis_states(k) == [CLOSED, CLOSED] for k in range(4))
+    modes = {r.board(k).snapshot(a)["control_mode"] for k in range(4) for a in (0, 1)}
+    assert modes == {enums.CONTROL_MODE_POSITION_CONTROL}
+    assert r.board(0).snapshot(0)["current_lim"] == pytest.approx(r.config.current_limit_a)
 
 
 def test_unplug_one_board_others_safe_then_reconnect(rig: Rig) -> None:
@@ -310,8 +331,8 @@ def test_unplug_one_board_others_safe_then_reconnect(rig: Rig) -> None:
     held = r.board(0).snapshot(0)["input_pos"]
     r.command_for(0.1, [-0.7] * 8)
     assert r.board(0).snapshot(0)["input_pos"] == pytest.approx(held)  # commands ignored
-    wait_until(lambda: states(r.bridge)[0] == BoardState.IDLE, 1.0, "others idle")
-    wait_until(lambda: r.axis_states(0) == [IDLE, IDLE], 0.1, "requests taken")
+    wait_until(lambda: states(r.bridge)[0] == BoardState.DAMPED, 1.0, "others damped")
+    assert r.axis_states(0) == [CLOSED, CLOSED]
     # its own firmware watchdog idles the unplugged board
     wait_until(lambda: r.axis_states(1) == [IDLE, IDLE], 1.0, "watchdog idles lost board")
     assert math.isnan(r.bridge.feedback()[0][2])
@@ -622,7 +643,7 @@ def test_failed_offset_calibration_is_a_decoded_fault() -> None:
         assert "offset calibration" in st.reason
         assert any("ENCODER_ERROR_NO_RESPONSE" in e for e in st.errors), st.errors
         wait_until(lambda: r.axis_states(2) == [IDLE, IDLE], 1.0, "idle")
-        wait_until(lambda: states(r.bridge)[0] in (BoardState.HOLD, BoardState.IDLE), 5.0)
+        wait_until(lambda: states(r.bridge)[0] in (BoardState.HOLD, BoardState.DAMPED), 5.0)
     finally:
         r.bridge.stop()
 
@@ -730,7 +751,8 @@ def test_reboot_mid_run_is_a_zero_lost_fault_not_a_calibration() -> None:
         assert r.bridge.clear_errors()[r.serials[1]] == "fault"  # a person must re-home
         assert "joint zero lost" in r.bridge.status()[1].reason
         assert OFFSET_CAL not in board.snapshot(0)["state_log"][logged[0] :]
-        wait_until(lambda: r.axis_states(0) == [IDLE, IDLE], 3.0, "the others idle")
+        wait_until(lambda: states(r.bridge)[0] == BoardState.DAMPED, 3.0, "the others damped")
+        assert r.axis_states(0) == [CLOSED, CLOSED]
     finally:
         r.bridge.stop()
 
@@ -752,7 +774,7 @@ def test_clear_after_a_fault_at_connect_runs_the_skipped_start_up() -> None:
         wait_until(lambda: states(r.bridge)[:2] == [BoardState.FAULT] * 2, 3.0, "faults")
         assert "errors present at connect" in r.bridge.status()[0].reason
         r.bridge.clear_errors(timeout_s=0.1)
-        done = {BoardState.HOLD, BoardState.IDLE, BoardState.FAULT}
+        done = {BoardState.HOLD, BoardState.DAMPED, BoardState.FAULT}
         wait_until(lambda: set(states(r.bridge)[:2]) <= done, 8.0, "armed or faulted")
         reasons = [s.reason for s in r.bridge.status()]
         assert BoardState.FAULT not in states(r.bridge), reasons

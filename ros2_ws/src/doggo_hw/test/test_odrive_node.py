@@ -264,5 +264,26 @@ def test_node_without_boards_names_them_and_stops_cleanly(ros, tmp_path: Path) -
     assert "searching -> stopped" in text
 
 
+def test_emulated_node_has_its_interface_and_a_sigint_leaves_no_task_exception(ros) -> None:
+    """The running node's graph is odrive_node.INTERFACE; on SIGINT the executor's callbacks
+    finish before it is shut down and the node destroyed (before: "The following exception
+    was never retrieved: cannot use Destroyable because destruction was requested", from a
+    callback triggering the guard condition Executor.shutdown had destroyed)."""
+    from doggo_hw.odrive_node import INTERFACE
+
+    proc = ros.start("doggo_hw.odrive_node", emulate=True)
+    ros.assert_interface(INTERFACE)
+    t0 = time.monotonic()
+    while "/odrive_node/ready: True" not in proc.log():  # every board armed
+        assert proc.running and time.monotonic() - t0 < 15.0, proc.log()
+        time.sleep(0.05)
+    time.sleep(1.0)  # timers, subscriptions and the bridge all busy
+    returncode = proc.stop(signal.SIGINT).returncode
+    text = proc.log()
+    assert returncode == 0, text
+    assert "never retrieved" not in text, text
+    assert "-> stopped" in text
+
+
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))

@@ -3,41 +3,26 @@ command over ``rearm_ramp_s`` instead of jumping to it at the current limit."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from doggo_hw.odrive_bridge import BoardState
 from doggo_hw.odrive_config import joint_to_motor_turns
 
-
-def _bridge_tests():
-    """The bridge tests' helpers (Rig, make_config, ...): pytest runs in importlib mode."""
-    path = Path(__file__).with_name("test_odrive_bridge.py")
-    spec = importlib.util.spec_from_file_location("_odrive_bridge_tests_ramp", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-_T = _bridge_tests()
 RAMP_S = 0.6
 J = 4  #: back_right_alpha: TARGET -0.4 rad, commanded 0 after the re-arm
 
 
-def test_rearm_ramps_from_the_measured_pose_to_the_command() -> None:
+def test_rearm_ramps_from_the_measured_pose_to_the_command(bridge_tests) -> None:
+    _T = bridge_tests
     r = _T.Rig(_T.make_config(rearm_ramp_s=RAMP_S))
     r.bridge.start()
     try:
         _T.wait_until(lambda: _T.states(r.bridge) == [BoardState.HOLD] * 4, 3.0, "armed")
         r.command_until(r.all_active, _T.TARGET, "all active")
         r.command_for(0.2, _T.TARGET)
-        _T.wait_until(lambda: _T.states(r.bridge) == [BoardState.IDLE] * 4, 2.0, "idle")
+        _T.wait_until(lambda: _T.states(r.bridge) == [BoardState.DAMPED] * 4, 2.0, "damped")
         ax_cfg = r.config.axes[J]
         board, axis = r.rig.boards[ax_cfg.serial], ax_cfg.axis
         held = joint_to_motor_turns(_T.TARGET[J], ax_cfg)

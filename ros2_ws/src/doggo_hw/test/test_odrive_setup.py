@@ -22,7 +22,8 @@ def _tree() -> types.SimpleNamespace:
             motor=ns(config=ns()), encoder=ns(config=ns()), controller=ns(config=ns()), config=ns()
         )
 
-    return ns(config=ns(), axis0=axis(), axis1=axis())
+    board_config = ns(dc_bus_overvoltage_trip_level=1.07 * 24.0)
+    return ns(config=board_config, vbus_voltage=24.0, axis0=axis(), axis1=axis())
 
 
 def test_plan_uses_contract_values_on_both_axes():
@@ -181,3 +182,47 @@ def test_read_back_difference_exits_5_and_saves_nothing(capsys):
     err = capsys.readouterr().err
     assert "axis1.encoder.config.use_index = True, wrote False" in err, err
     assert "axis0" not in err
+
+
+@pytest.mark.parametrize("spelled", ["0xABC", "abc", "0ABC", "0x0abc", " ABC "])
+def test_serial_is_normalised_before_discovery(spelled: str, capsys) -> None:
+    """odrive.find_any compares upper-case hex without 0x or leading zeros: every spelling of
+    the board's serial must find it (the old .upper() missed '0xabc', '0ABC')."""
+    rig, board = _board()
+    argv = ["--serial", spelled, "--apply", "--timeout", "1.0"]
+    assert odrive_setup.main(argv, finder=rig.finder) == 0, capsys.readouterr().err
+    assert board.reboots == 1
+
+
+def test_a_serial_that_is_not_hex_is_a_one_line_error(capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        odrive_setup.main(["--serial", "20G1"])
+    assert exc.value.code == 2
+    assert "not a hex string" in capsys.readouterr().err
+
+
+def test_plan_sizes_calib_range_for_the_short_scan() -> None:
+    """encoder.cpp run_offset_calibration: the CPR check's tolerance is relative to the scan;
+    at 4 pi the firmware's 0.02 would allow 7 counts, a quarter of its 29 at 16 pi."""
+    from doggo_hw.odrive_config import CALIB_SCAN_DISTANCE_RAD, calib_range_for
+
+    settings = odrive_setup.plan()
+    for axis in ("axis0", "axis1"):
+        assert settings[f"{axis}.encoder.config.calib_range"] == pytest.approx(0.02 * 4)
+    assert calib_range_for(16 * 3.141592653589793) == pytest.approx(0.02)
+    counts = CALIB_SCAN_DISTANCE_RAD * 2000 / (2 * 3.141592653589793 * 11)  # 363.6
+    assert counts * settings["axis0.encoder.config.calib_range"] == pytest.approx(29.1, abs=0.1)
+
+
+def test_a_full_pack_near_the_overvoltage_trip_is_warned(capsys) -> None:
+    """main.cpp do_fast_checks: vbus above dc_bus_overvoltage_trip_level (1.07 x 24 V) trips;
+    a full 6S pack (25.2 V) leaves 0.48 V for regeneration."""
+    rig, board = _board()
+    board.vbus = 25.2
+    assert odrive_setup.main(["--serial", "abc", "--apply"], finder=rig.finder) == 0
+    err = capsys.readouterr().err
+    assert "WARNING" in err and "25.20 V" in err and "25.68 V" in err, err
+    rig, board = _board()
+    board.vbus = 24.0
+    assert odrive_setup.main(["--serial", "abc", "--apply"], finder=rig.finder) == 0
+    assert "WARNING" not in capsys.readouterr().err

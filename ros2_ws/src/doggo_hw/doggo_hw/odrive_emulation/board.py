@@ -9,7 +9,6 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-import odrive
 from odrive import enums
 
 from doggo_hw.odrive_emulation.axis_firmware import AxisFirmware, set_state, task_chain
@@ -22,14 +21,12 @@ from doggo_hw.odrive_emulation.firmware_config import (
     SECTIONS,
     STARTUP,
     BoardCfg,
+    ObjectLostError,
 )
 from doggo_hw.odrive_emulation.plant import AxisPlant, MotorPlant
 
 if TYPE_CHECKING:
     from doggo_hw.odrive_emulation.fibre import EmulatedODrive
-
-#: The exception a dead fibre object raises on access (``fibre.libfibre.ObjectLostError``).
-ObjectLostError: type[Exception] = odrive.fibre.ObjectLostError
 
 #: A stated figure for one fibre access over full-speed USB [s] (see ``odrive_emulator``).
 USB_FULL_SPEED_ACCESS_S = 1.0e-3
