@@ -76,3 +76,22 @@ def test_evaluate_takes_the_overlay_and_shows_it_in_the_sim_block(recorded, tmp_
     assert overlaid["sim"]["sim_params"]["motor_strength"] == 0.9
     assert overlaid["sim"]["trunk_mass_kg"] == 4.5
     assert overlaid["results"][0]["mean_tilt_deg"] != plain["results"][0]["mean_tilt_deg"]
+
+
+@pytest.mark.parametrize("engine", ["pybullet", "mujoco"])
+def test_the_overlay_sets_the_feet_friction_and_keeps_it_over_resets(engine, tmp_path):
+    from doggo_sim.learning.env import DoggoBalanceEnv
+    from doggo_sim.physics.world import SimConfig
+    from doggo_sim.rig_data.sim_params import apply_to_env
+
+    env = DoggoBalanceEnv(sim_config=SimConfig(engine=engine))
+    apply_to_env(env, SimParams(foot_friction=0.35))
+    env.reset(seed=1)
+    w = env.world
+    if engine == "pybullet":
+        found = [w._p.getDynamicsInfo(w.robot, a)[1] for a, _ in w.leg_lower]
+        assert found == pytest.approx([0.35] * 4)
+    else:
+        mu = 0.35 * w.cfg.bench.friction
+        assert w.model.pair_friction[w._foot_pairs, :2] == pytest.approx(mu)
+    env.close()

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from doggo_sim.learning.env_config import MAX_LATENCY_STEPS
-from doggo_sim.physics.robot_model import REAL_TRUNK_MASS_KG
+from doggo_sim.physics.robot_model import REAL_TRUNK_MASS_KG, RobotParams
 
 
 @dataclass(frozen=True)
@@ -29,13 +29,15 @@ class SimParams:
     foot_stiffness_scale: float = 1.0  #: factor on the feet's contact stiffness
     imu_mount_roll_rad: float = 0.0  #: roll error of the IMU mount
     imu_mount_pitch_rad: float = 0.0  #: pitch error of the IMU mount
+    #: The rubber feet's Coulomb friction coefficient (combined with the platform's).
+    foot_friction: float = RobotParams().foot_friction
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if not (isinstance(v, int | float) and math.isfinite(v)):
                 raise ValueError(f"{f.name} must be a finite number, got {v!r}")
-        for name in ("trunk_mass_kg", "motor_strength", "foot_stiffness_scale"):
+        for name in ("trunk_mass_kg", "motor_strength", "foot_stiffness_scale", "foot_friction"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if int(self.latency_steps) != self.latency_steps or not (
@@ -86,7 +88,7 @@ def save_sim_params(params: SimParams, path: Path | str, comment: str = "") -> P
 def apply_to_env(env: Any, params: SimParams) -> None:
     """Put the physics of ``params`` into a ``DoggoBalanceEnv`` without randomisation.
 
-    Its world keeps the motor strength and foot stiffness over resets, and the env keeps its
+    Its world keeps the motor strength, foot stiffness and friction over resets, and the env keeps its
     IMU mount rotation where randomisation is off; the trunk mass and the delay go into the
     env's configs instead (``EpisodeConfig.trunk_mass_kg``, ``NoiseConfig.latency_steps``).
     """
@@ -96,4 +98,5 @@ def apply_to_env(env: Any, params: SimParams) -> None:
         raise ValueError("a sim_params overlay applies to an env without randomisation")
     env.world.set_motor_strength(params.motor_strength)
     env.world.set_foot_stiffness_scale(params.foot_stiffness_scale)
+    env.world.set_friction(params.foot_friction)
     env._mount = from_rpy(params.imu_mount_roll_rad, params.imu_mount_pitch_rad, 0.0)

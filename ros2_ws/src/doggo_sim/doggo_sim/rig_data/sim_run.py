@@ -41,10 +41,11 @@ def policy_controller(path: str | None = None) -> Callable[[np.ndarray], np.ndar
 
 
 def apply_params(world: DoggoWorld, params: SimParams) -> None:
-    """Set the world's trunk mass, motor strength and foot stiffness to ``params``."""
+    """Set the world's trunk mass, motor strength, foot stiffness and friction to ``params``."""
     world.set_trunk_mass(params.trunk_mass_kg)
     world.set_motor_strength(params.motor_strength)
     world.set_foot_stiffness_scale(params.foot_stiffness_scale)
+    world.set_friction(params.foot_friction)
 
 
 def _row(world: DoggoWorld, mount: tuple[float, ...], t: float) -> dict[str, Any]:
