@@ -20,17 +20,10 @@ linear acceleration 0.05 m/s^2 (noise plus calibration residual), magnetic field
 orientation roll/pitch 0.02 rad; yaw (0.1 rad)^2 with the magnetometer, and
 ``YAW_FREE_VARIANCE`` = 1e6 rad^2 without (yaw is not observed).
 
-Parameters: ``bus`` (1), ``address`` (0x68 = 104), ``rate_hz`` (200; also sets SMPLRT_DIV),
-``frame_id`` (contract.IMU_FRAME_ID), ``mount_rpy`` ([0, 0, 0] rad: the chip's rotation in
-``imu_link``, readings are rotated by it), ``use_mag`` (false), ``calibration_file`` ("" = none;
-YAML from ``ros2 run doggo_hw calibrate_imu``), ``gyro_range_dps`` (2000), ``accel_range_g``
-(8), ``bias_samples`` (200; 0 = use the calibration file's gyro bias), ``bias_after`` (""; a
-std_msgs/Bool topic such as ``/odrive_node/ready``: the gyro-bias estimate starts only once it
-reads true, i.e. with the robot held still by its armed motors), ``filter_gain`` (0.5),
-``retry_period_s`` (1.0), ``diagnostics_period_s`` (1.0), and ``emulate`` (""): a preset name of
-:mod:`doggo_hw.mpu9250_emulator` ("still", "tilted", "sway", "tumble", "missing") makes the
-node use the emulated bus, on wall-clock time, instead of opening ``/dev/i2c-<bus>``; so the
-node runs on a machine without the hardware:
+Parameters: :class:`ImuNodeConfig` (the package README's "Interface" lists them).  With
+``emulate`` set to a preset of :mod:`doggo_hw.mpu9250_emulator` ("still", "tilted", "sway",
+"tumble", "missing") the node uses the emulated bus, on wall-clock time, instead of opening
+``/dev/i2c-<bus>``, so it runs on a machine without the hardware:
 ``ros2 run doggo_hw imu_node --ros-args -p emulate:=still``.
 
 Injection: :class:`ImuNode` and :func:`run` take a ``bus_factory(config) -> SMBus-like`` (e.g.
@@ -55,7 +48,6 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, MagneticField
 from std_msgs.msg import Bool
 
 from doggo_hw.imu_fusion import (
@@ -65,48 +57,103 @@ from doggo_hw.imu_fusion import (
     MountRotation,
     OrientationFilter,
 )
+from doggo_hw.imu_messages import YAW_FREE_VARIANCE, YAW_MAG_STDDEV, ImuPublishers
 from doggo_hw.mpu9250 import Mpu9250, Mpu9250Config, Mpu9250Error, SMBusLike
+from doggo_hw.mpu9250_emulator import PRESETS as EMULATOR_PRESETS
 from doggo_policy import contract
+from doggo_policy import node_params as np_
+from doggo_policy.node_params import param
 from doggo_policy.ros_util import (
-    CONTROL_QOS,
     ERROR,
     LATCHED_QOS,
     OK,
     STALE,
     WARN,
     diagnostic_status,
-    parameter_defaults,
     publish_diagnostics,
 )
 
 DIAGNOSTIC_NAME = "imu_node: MPU9250"
-YAW_FREE_VARIANCE = 1e6  #: rad^2, orientation yaw variance when the magnetometer is off
-YAW_MAG_STDDEV = 0.1  #: rad, yaw standard deviation with the magnetometer
+__all__ = [
+    "DIAGNOSTIC_NAME",
+    "INTERFACE",
+    "YAW_FREE_VARIANCE",
+    "YAW_MAG_STDDEV",
+    "ImuNode",
+    "ImuNodeConfig",
+    "default_bus_factory",
+    "main",
+    "run",
+]
+
+
+def _three_angles(value: object) -> str | None:
+    return None if len(value) == 3 else "needs 3 values [roll, pitch, yaw] rad"  # type: ignore[arg-type]  # a tuple of the ROS array
 
 
 @dataclass(frozen=True)
 class ImuNodeConfig:
-    """The node's parameters (see the module docstring)."""
+    """The node's parameters (``config/imu_node.yaml`` is the launch's parameter file)."""
 
-    bus: int = 1
-    address: int = 0x68
-    rate_hz: float = 200.0
-    frame_id: str = contract.IMU_FRAME_ID
-    mount_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    use_mag: bool = False
-    calibration_file: str = ""
-    gyro_range_dps: int = 2000
-    accel_range_g: int = 8
-    emulate: str = ""
-    bias_samples: int = 200
-    bias_after: str = ""  #: Bool topic that must read true before the bias estimate starts
-    filter_gain: float = 0.5
-    retry_period_s: float = 1.0
-    diagnostics_period_s: float = 1.0
-    orientation_stddev: float = 0.02
-    angular_velocity_stddev: float = 0.005
-    linear_acceleration_stddev: float = 0.05
-    magnetic_field_stddev: float = 1e-6
+    bus: int = param(1, "I2C bus: /dev/i2c-<bus>", check=np_.non_negative)
+    address: int = param(0x68, "I2C address (104 = 0x68; 105 = 0x69 with AD0 high)")
+    rate_hz: float = param(
+        200.0, "read and publish rate; also sets SMPLRT_DIV", unit="Hz", check=np_.positive
+    )
+    frame_id: str = param(contract.IMU_FRAME_ID, "frame of the messages")
+    mount_rpy: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0),
+        "the chip's rotation in imu_link (roll, pitch, yaw); readings are rotated by it",
+        unit="rad",
+        check=_three_angles,
+    )
+    use_mag: bool = param(False, "use the AK8963 magnetometer (yaw) and publish /imu/mag")
+    calibration_file: str = param("", "YAML from `calibrate_imu`; empty: none")
+    gyro_range_dps: int = param(
+        2000, "gyro full scale", unit="deg/s", check=np_.one_of(250, 500, 1000, 2000)
+    )
+    accel_range_g: int = param(
+        8, "accelerometer full scale", unit="g", check=np_.one_of(2, 4, 8, 16)
+    )
+    emulate: str = param(
+        "",
+        "a doggo_hw.mpu9250_emulator preset: the emulated bus on wall-clock time instead of "
+        "/dev/i2c-<bus>; empty: the real bus",
+        check=np_.one_of("", *EMULATOR_PRESETS),
+    )
+    bias_samples: int = param(
+        200,
+        "samples of the start-up gyro-bias estimate (robot still); 0: the calibration file's bias",
+        check=np_.non_negative,
+    )
+    bias_after: str = param(
+        "",
+        "a std_msgs/Bool topic (e.g. /odrive_node/ready) that must read true before the "
+        "gyro-bias estimate starts; empty: at once",
+    )
+    filter_gain: float = param(0.5, "orientation filter gain", check=np_.non_negative)
+    retry_period_s: float = param(
+        1.0,
+        "reconnect period; I/O errors longer than this reopen the bus",
+        unit="s",
+        check=np_.positive,
+    )
+    diagnostics_period_s: float = param(1.0, "/diagnostics period", unit="s", check=np_.positive)
+    orientation_stddev: float = param(
+        0.02, "roll / pitch standard deviation", unit="rad", check=np_.non_negative
+    )
+    angular_velocity_stddev: float = param(
+        0.005, "angular velocity standard deviation", unit="rad/s", check=np_.non_negative
+    )
+    linear_acceleration_stddev: float = param(
+        0.05,
+        "specific force standard deviation (noise plus calibration residual)",
+        unit="m/s^2",
+        check=np_.non_negative,
+    )
+    magnetic_field_stddev: float = param(
+        1e-6, "magnetic field standard deviation", unit="T", check=np_.non_negative
+    )
 
     def driver_config(self) -> Mpu9250Config:
         """The chip configuration for this node configuration."""
@@ -121,6 +168,20 @@ class ImuNodeConfig:
 
 
 BusFactory = Callable[[ImuNodeConfig], SMBusLike]
+
+#: The node's graph (README "## Interface").
+INTERFACE = np_.NodeInterface(
+    name="imu_node",
+    parameters=ImuNodeConfig,
+    subscribes={contract.ODRIVE_READY_TOPIC: "std_msgs/msg/Bool (the bias_after topic, when set)"},
+    publishes={
+        contract.topic("imu"): "sensor_msgs/msg/Imu",
+        contract.topic("imu_raw"): "sensor_msgs/msg/Imu",
+        contract.topic("imu_mag"): "sensor_msgs/msg/MagneticField (with use_mag:=true)",
+        contract.topic("diagnostics"): "diagnostic_msgs/msg/DiagnosticArray",
+        contract.IMU_READY_TOPIC: "std_msgs/msg/Bool",
+    },
+)
 
 
 def default_bus_factory(config: ImuNodeConfig) -> SMBusLike:
@@ -170,15 +231,8 @@ class ImuNode(Node):
         self.reinitializations = 0
         self._rate_window: list[float] = []
 
-        topic = contract.topic
-        self._pub_data = self.create_publisher(Imu, topic("imu"), CONTROL_QOS)
-        self._pub_raw = self.create_publisher(Imu, topic("imu_raw"), CONTROL_QOS)
-        self._pub_mag = (
-            self.create_publisher(MagneticField, topic("imu_mag"), CONTROL_QOS)
-            if self.cfg.use_mag
-            else None
-        )
-        self._pub_diag = self.create_publisher(DiagnosticArray, topic("diagnostics"), 10)
+        self._pubs = ImuPublishers(self, self.cfg)
+        self._pub_diag = self.create_publisher(DiagnosticArray, contract.topic("diagnostics"), 10)
         self._timer = self.create_timer(self._period, self._tick)
         self._pub_ready = self.create_publisher(Bool, contract.IMU_READY_TOPIC, LATCHED_QOS)
         self._bias_gate_open = not self.cfg.bias_after
@@ -195,17 +249,7 @@ class ImuNode(Node):
 
     # -- parameters -----------------------------------------------------------------------------
     def _read_parameters(self) -> ImuNodeConfig:
-        p = parameter_defaults(ImuNodeConfig())
-        values = {name: self.declare_parameter(name, default).value for name, default in p.items()}
-        rpy = [float(v) for v in values["mount_rpy"]]
-        if len(rpy) != 3:
-            raise ValueError(f"mount_rpy needs 3 values [roll, pitch, yaw] rad, got {rpy}")
-        values["mount_rpy"] = tuple(rpy)
-        for name in ("rate_hz", "filter_gain", "retry_period_s", "diagnostics_period_s"):
-            values[name] = float(values[name])
-        cfg = ImuNodeConfig(**values)
-        if cfg.rate_hz <= 0:
-            raise ValueError("rate_hz must be > 0")
+        cfg = np_.declare(self, ImuNodeConfig)
         cfg.driver_config()  # validates address and ranges
         return cfg
 
@@ -359,53 +403,14 @@ class ImuNode(Node):
             )
         self._last_sample_ns = stamp.nanoseconds
         self._filter.update(gyro_l, accel_l, self._last_mag if mag_fresh else None, dt)
-        self._publish(stamp.to_msg(), gyro_l, accel_l, self._filter.quaternion)
-        if mag_raw is not None and self._pub_mag is not None:
-            self._publish_mag(stamp.to_msg(), self._last_mag)  # type: ignore[arg-type]  # set with mag_raw above
+        self._pubs.publish(stamp.to_msg(), gyro_l, accel_l, self._filter.quaternion)
+        if mag_raw is not None:
+            self._pubs.publish_mag(stamp.to_msg(), self._last_mag)  # type: ignore[arg-type]  # set with mag_raw above
         self.samples_published += 1
         self._last_publish_mono = now
         self._rate_window.append(now)
         if len(self._rate_window) > 200:
             del self._rate_window[:-200]
-
-    # -- messages -------------------------------------------------------------------------------
-    @staticmethod
-    def _diag(var: Sequence[float]) -> list[float]:
-        return [var[0], 0.0, 0.0, 0.0, var[1], 0.0, 0.0, 0.0, var[2]]
-
-    def _imu_msg(self, stamp, gyro: np.ndarray, accel: np.ndarray) -> Imu:
-        msg = Imu()
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.cfg.frame_id
-        msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = map(float, gyro)
-        a = msg.linear_acceleration
-        a.x, a.y, a.z = map(float, accel)
-        msg.angular_velocity_covariance = self._diag([self.cfg.angular_velocity_stddev**2] * 3)
-        msg.linear_acceleration_covariance = self._diag(
-            [self.cfg.linear_acceleration_stddev**2] * 3
-        )
-        return msg
-
-    def _publish(self, stamp, gyro: np.ndarray, accel: np.ndarray, q: np.ndarray) -> None:
-        raw = self._imu_msg(stamp, gyro, accel)
-        raw.orientation_covariance = [-1.0] + [0.0] * 8
-        self._pub_raw.publish(raw)
-        data = self._imu_msg(stamp, gyro, accel)
-        o = data.orientation
-        o.x, o.y, o.z, o.w = map(float, q)
-        tilt_var = self.cfg.orientation_stddev**2
-        yaw_var = YAW_MAG_STDDEV**2 if self.cfg.use_mag else YAW_FREE_VARIANCE
-        data.orientation_covariance = self._diag([tilt_var, tilt_var, yaw_var])
-        self._pub_data.publish(data)
-
-    def _publish_mag(self, stamp, field: np.ndarray) -> None:
-        msg = MagneticField()
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.cfg.frame_id
-        msg.magnetic_field.x, msg.magnetic_field.y, msg.magnetic_field.z = map(float, field)
-        msg.magnetic_field_covariance = self._diag([self.cfg.magnetic_field_stddev**2] * 3)
-        assert self._pub_mag is not None
-        self._pub_mag.publish(msg)
 
     def diagnostic(self) -> tuple[int, str]:
         """Current (level, message) of the node's diagnostic status."""

@@ -19,7 +19,7 @@ from sensor_msgs.msg import Imu
 
 from doggo_hw.imu_fusion import ImuCalibration
 from doggo_hw.imu_math import quat_to_rpy
-from doggo_hw.imu_node import DIAGNOSTIC_NAME, ImuNode, ImuNodeConfig
+from doggo_hw.imu_node import DIAGNOSTIC_NAME, INTERFACE, ImuNode, ImuNodeConfig
 from doggo_hw.mpu9250 import STANDARD_GRAVITY
 from doggo_hw.mpu9250_emulator import Mpu9250Emulator, SensorErrors, still
 from doggo_policy import contract
@@ -79,6 +79,7 @@ def test_node_subprocess_publishes_imu_data(ros) -> None:
         "50 /imu/data messages and an OK status on /diagnostics",
     )
     assert probe.node.count_publishers(contract.topic("imu_mag")) == 0  # use_mag off
+    ros.assert_interface(INTERFACE)  # what the README's Interface section lists
     _, out, err = proc.stop()
     msg = probe.data[-1]
     assert msg.header.frame_id == contract.IMU_FRAME_ID
@@ -157,6 +158,16 @@ def test_node_faults_missing_device_io_errors_and_brownout(rclpy_default: None) 
     )
     np.testing.assert_allclose(np.linalg.norm(acc, axis=1), STANDARD_GRAVITY, atol=0.1)
     assert all(m.header.frame_id == contract.IMU_FRAME_ID for m in probe.data)
+
+
+def test_a_bad_parameter_is_refused_at_start(ros) -> None:
+    """node_params.declare: a start value its check refuses ends the node with the reason."""
+    proc = ros.start("doggo_hw.imu_node", emulate="still", gyro_range_dps=300)
+    t0 = time.monotonic()
+    while proc.running and time.monotonic() - t0 < 15.0:
+        time.sleep(0.05)
+    assert not proc.running
+    assert "gyro_range_dps must be one of 250, 500, 1000, 2000, got 300" in proc.log()
 
 
 def test_config_files_match_the_code() -> None:
