@@ -74,9 +74,9 @@ def calib_range_for(
 
 
 #: ``encoder.config.calib_range`` of the start-up scan: 0.08 at 4 pi (±29 counts of 364).  It
-#: still catches a wrong pole-pair count (7 instead of 11: 57 % off) or AS5047P resolution
-#: (1600 or 2400 instead of 2000: 20 %), not 2048 instead of 2000 (2.4 %): docs/hardware.md
-#: says how the encoder's CPR is confirmed.
+#: still catches a wrong pole-pair count (7 instead of 11: 57 % off) or a CPR 20 % off (2400
+#: instead of 2000), not 2048 instead of 2000 (2.4 %): docs/hardware.md says how the encoder's
+#: CPR is confirmed.
 CALIB_RANGE = calib_range_for(CALIB_SCAN_DISTANCE_RAD)
 #: ``motor.config.current_lim`` [A] in the damped safe state (zero stiffness, damping only):
 #: link torque at most 3 x 10 A x 8.27/340 = 0.73 N·m, a leg a person can move.

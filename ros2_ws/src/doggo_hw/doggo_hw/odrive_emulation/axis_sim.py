@@ -146,8 +146,13 @@ class AxisSim:
 
     @property
     def count(self) -> float:
-        """The raw encoder count (``shadow_count``) since boot."""
+        """The encoder count since boot (continuous: the emulation's exact rotor angle)."""
         return self.pos * self.encoder.cpr
+
+    @property
+    def shadow_count(self) -> int:
+        """``encoder.shadow_count``: the integer count since boot."""
+        return math.floor(self.count + 1e-9)
 
     def rotor_turns_per_elec_rad(self) -> float:
         """True rotor turns per electrical radian of the field."""

@@ -12,14 +12,16 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from doggo_hw.odrive_emulation.board import ObjectLostError
-from doggo_hw.odrive_emulation.firmware_config import AxisCfg, ControllerCfg, EncoderCfg, MotorCfg
-
-if TYPE_CHECKING:
-    from doggo_hw.odrive_emulation.axis_sim import AxisSim
-    from doggo_hw.odrive_emulation.board import EmulatedBoard
+from doggo_hw.odrive_emulation.axis_sim import AxisSim
+from doggo_hw.odrive_emulation.firmware_config import (
+    AxisCfg,
+    ControllerCfg,
+    EncoderCfg,
+    MotorCfg,
+    ObjectLostError,
+)
 
 
 class _Prop:
@@ -75,11 +77,12 @@ class _Node:
 
     # Set through object.__setattr__ (the node is sealed); declared here for the type checker.
     # ``_axis`` is None only on the board-level nodes, which never index ``_board.axes``.
-    _board: EmulatedBoard
+    # ``_board`` is the EmulatedBoard (not imported: board.py imports this module).
+    _board: Any
     _gen: int
     _axis: int
 
-    def __init__(self, board: EmulatedBoard, gen: int, axis: int | None = None) -> None:
+    def __init__(self, board: Any, gen: int, axis: int | None = None) -> None:
         object.__setattr__(self, "_board", board)
         object.__setattr__(self, "_gen", gen)
         object.__setattr__(self, "_axis", axis)
@@ -145,7 +148,7 @@ class _Encoder(_Node):
     error = _Prop("encoder_error", cast=int)
     pos_estimate = _Prop("pos", writable=False)
     vel_estimate = _Prop("vel", writable=False)
-    shadow_count = _Prop("count", writable=False)
+    shadow_count = _Prop("shadow_count", writable=False)
     is_ready = _Prop("is_ready", writable=False)
     index_found = _Prop("index_found", writable=False)
     config = _Child(lambda p: p._child(_EncoderConfig))
@@ -231,7 +234,7 @@ class EmulatedODrive(_Node):
 
 @dataclass
 class _BoardView:
-    board: EmulatedBoard
+    board: Any  #: the EmulatedBoard
 
     @property
     def odrv_error(self) -> int:
