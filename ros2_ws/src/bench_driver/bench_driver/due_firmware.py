@@ -98,6 +98,7 @@ class DueFirmware:
             ax.vel = ax.acc = 0.0
         self.followers = [SetpointFollower() for _ in range(3)]
         self._stall_latched = False
+        self._stall_moving = False
         self.estop_tripped = False  #: the ISR brakes: HOME after the release clears it
         self.inputs.power_on()
         self.state = proto.STATE["IDLE"] if homed else proto.STATE["UNHOMED"]
@@ -261,6 +262,8 @@ class DueFirmware:
         """The loop spins in UDD_Send since ``blocked_since``: the step ISR alone runs; True
         when the watchdog fires (the caller resets the board)."""
         stalled = t - blocked_since > self.settings.control_stall_s
+        if stalled and not self._stall_latched:  # the guard trips: did anything move?
+            self._stall_moving = any(ax.vel != 0.0 for ax in self.axes)
         self._stall_latched = self._stall_latched or stalled
         self._check_estop(t)
         for ax in self.axes:
@@ -284,11 +287,13 @@ class DueFirmware:
                 ax.stop(dt, emergency=True)  # the step ISR brakes
             return
         if self._stall_latched:
-            self._latch(proto.FAULT["CONTROL_STALL"])
+            active = self.state in (S["RUNNING"], S["HOMING"], S["STOPPING"])
+            if self._stall_moving or active:  # idle at rest: nothing endangered
+                self._latch(proto.FAULT["CONTROL_STALL"])
             self._stall_latched = not all([ax.stop(dt, emergency=True) for ax in self.axes])
             return
         if self.homed and self.state != S["FAULT"]:
-            fault = self._limit_fault()
+            fault = limit_fault(self)
             if fault:
                 self._latch(fault)
         if self.state == S["RUNNING"] and t - self._last_feed > self.settings.comm_timeout_s:
@@ -329,18 +334,6 @@ class DueFirmware:
             for ax in self.axes:
                 ax.pos, ax.vel, ax.acc = 0.0, 0.0, 0.0
             self.homed, self.state = True, proto.STATE["IDLE"]
-
-    def _limit_fault(self) -> int:
-        """A switch hit in the direction of motion, or a stroke past the soft limit."""
-        tr = proto.TRAVEL
-        for k, ax in enumerate(self.axes):
-            low = k in self.lower_broken or ax.pos <= -tr["lower_switch_m"]
-            high = k in self.upper_triggered or ax.pos >= tr["upper_switch_m"]
-            if (low and ax.vel < 0.0) or (high and ax.vel > 0.0):
-                return proto.FAULT["LIMIT_SWITCH"]
-            if abs(ax.pos) > self.settings.limits.stroke_limit + tr["soft_limit_margin_m"]:
-                return proto.FAULT["SOFT_LIMIT"]
-        return 0
 
     def _latch(self, bit: int) -> None:
         """bench_due.ino latchFault: fault bit, FAULT, the stream forgotten."""
@@ -390,3 +383,16 @@ def status_bits(fw: DueFirmware, now: float) -> int:
     if fw.inputs.estop.held(now):
         bits |= B["ESTOP_PRESSED"]
     return bits
+
+
+def limit_fault(fw: DueFirmware) -> int:
+    """A switch hit in the direction of motion, or a stroke past the soft limit (controlStep)."""
+    tr = proto.TRAVEL
+    for k, ax in enumerate(fw.axes):
+        low = fw.inputs.low_now[k] or ax.pos <= -tr["lower_switch_m"]
+        high = fw.inputs.high_now[k] or ax.pos >= tr["upper_switch_m"]
+        if (low and ax.vel < 0.0) or (high and ax.vel > 0.0):
+            return proto.FAULT["LIMIT_SWITCH"]
+        if abs(ax.pos) > fw.settings.limits.stroke_limit + tr["soft_limit_margin_m"]:
+            return proto.FAULT["SOFT_LIMIT"]
+    return 0

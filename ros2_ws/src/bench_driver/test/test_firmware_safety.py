@@ -214,3 +214,27 @@ def test_a_target_clamped_at_the_soft_limit_drops_its_feedforward(run_firmware: 
     assert not any(t["faults"] & F["SOFT_LIMIT"] for t in tel)
     peak = max(t["position_m"][0] for t in run_tel)
     assert math.isclose(peak, STROKE_LIMIT_M, abs_tol=2e-4)
+
+
+def test_a_stuck_i2c_bus_stalls_the_loop_once_and_the_bench_runs_on(run_firmware: Run) -> None:
+    """The SAM Wire library's waits count polls (about 10 ms each on a stuck bus): the first
+    one in motion trips the 5 ms stall guard (braked, CONTROL_STALL); then Wire is left alone
+    while the bench may move, and a probe's stall at rest latches nothing: HOME and START work
+    and the bench runs without Gyro B (IMU_FAIL), never reset by the watchdog."""
+    recs = running_records(5600)
+    recs += [(6100, proto.encode("HOME", 200)), (15000, proto.encode("START", 201))]
+    for i, t in enumerate(range(15010, 16000, 10)):
+        fields = {"host_time_us": t * 1000, "stroke_m": (0.005, -0.005, 0.0)}
+        recs.append((t, proto.encode("SETPOINT", (i + 10) & 0xFF, fields)))
+    run = run_firmware(16000, recs, i2c_stuck_ms=5500)
+    t0 = run.summary["t0_us"]
+    tel = run.telemetry()
+    stalled = [t for t in tel if t0 + 5_600_000 < t["due_time_us"] < t0 + 6_100_000]
+    assert stalled and all(t["faults"] & F["CONTROL_STALL"] for t in stalled)
+    assert run.times("R") == []  # no watchdog reset
+    homed = next(t for t in tel if t["due_time_us"] > t0 + 6_200_000 and t["state"] == ST["IDLE"])
+    assert homed["status"] & S["HOMED"] and not homed["faults"] & F["CONTROL_STALL"]
+    running = [t for t in tel if t["due_time_us"] > t0 + 15_100_000]
+    assert running and all(t["state"] == ST["RUNNING"] for t in running)
+    assert all(t["faults"] == F["IMU_FAIL"] and not t["status"] & S["IMU_OK"] for t in running)
+    assert running[-1]["position_m"][0] == pytest.approx(0.005, abs=2e-4)

@@ -16,6 +16,10 @@
  *   high_stuck=K   axis K's upper switch reads triggered always
  *   imu_from_ms=N  the MPU9250 answers only from N ms after setup (NACKs before)
  *   imu_who=V      its WHO_AM_I (default 0x71 = MPU9250)
+ *   i2c_stuck_ms=N, i2c_wait_us=W  from N ms the I2C bus is stuck (a line held low, no NACK):
+ *                  each Wire wait runs its 100000-poll counter out, W us (default 10000, an
+ *                  estimate), endTransmission fails after one (error 2), requestFrom after its
+ *                  first byte's and the TXCOMP wait (Wire.cpp), returning 0 bytes
  *   estop_ms=N, estop_release_ms=M  the e-stop button is pressed at N ms (released at M)
  *   bounce_us=B    every contact change (e-stop press / release, a motor crossing a limit
  *                  switch) chatters for B us before it settles: 7 levels, new, old, new, ...
@@ -57,6 +61,7 @@ struct Options {
   uint32_t estop_ms = UINT32_MAX, estop_release_ms = UINT32_MAX;
   uint32_t bounce_us = 0, glitch_us = 0;
   uint32_t estop_glitch_ms = UINT32_MAX, low_glitch_ms = UINT32_MAX;
+  uint32_t i2c_stuck_ms = UINT32_MAX, i2c_wait_us = 10000;
 };
 static Options g_opt;
 static FILE *g_trace = nullptr;
@@ -276,7 +281,13 @@ size_t HostWire::write(uint8_t data) {
   return 1;
 }
 uint8_t HostWire::endTransmission(void) { return endTransmission((uint8_t)1); }
+static bool i2cStuck() { return g_opt.i2c_stuck_ms != UINT32_MAX && elapsedMs(g_opt.i2c_stuck_ms); }
+
 uint8_t HostWire::endTransmission(uint8_t) {
+  if (i2cStuck()) {
+    advanceTo(g_us + g_opt.i2c_wait_us); /* TWI_WaitByteSent(address) times out */
+    return 2;
+  }
   if (!mpuPresent()) return 2; /* NACK on address */
   if (!g_wire_tx.empty()) g_mpu_reg = g_wire_tx[0];
   if (g_wire_tx.size() == 2) mpuWrite(g_wire_tx[0], g_wire_tx[1]);
@@ -288,6 +299,10 @@ uint8_t HostWire::requestFrom(int address, int quantity) {
 uint8_t HostWire::requestFrom(uint8_t, uint8_t quantity) {
   g_wire_rx.clear();
   g_wire_rx_pos = 0;
+  if (i2cStuck()) {
+    advanceTo(g_us + 2ull * g_opt.i2c_wait_us); /* a byte's wait, then TXCOMP's */
+    return 0;
+  }
   if (!mpuPresent()) return 0;
   if (g_mpu_reg == 0x3B && g_trace) {
     fprintf(g_trace, "I %llu %u %u\n", (unsigned long long)g_us, g_mpu[0x1C], g_mpu[0x1B]);
@@ -411,6 +426,8 @@ static void parseOption(const char *arg) {
   else if (key == "glitch_us") g_opt.glitch_us = (uint32_t)n;
   else if (key == "estop_glitch_ms") g_opt.estop_glitch_ms = (uint32_t)n;
   else if (key == "low_glitch_ms") g_opt.low_glitch_ms = (uint32_t)n;
+  else if (key == "i2c_stuck_ms") g_opt.i2c_stuck_ms = (uint32_t)n;
+  else if (key == "i2c_wait_us") g_opt.i2c_wait_us = (uint32_t)n;
 }
 
 static void readChunks() {

@@ -60,6 +60,7 @@ static uint8_t dir_wait[3];              /* ticks before a step may follow a DIR
 static bool step_high[3];
 static volatile uint32_t control_ticks_ago = 0; /* step ticks since the control step ran */
 static volatile bool control_stalled = false;   /* latched by the ISR, cleared by the loop */
+static volatile bool stall_moving = false;      /* a stepper moved when the guard tripped */
 static volatile uint32_t isr_ticks = 0;         /* step ISR ticks since boot (wraps) */
 static volatile uint32_t estop_edge_tick = 0;   /* tick of the e-stop input's last edge */
 static volatile uint8_t estop_level = LOW;      /* the e-stop input's level at that edge */

@@ -13,6 +13,26 @@ static uint32_t imu_state_ms = 0;
 #define IMU_RESET_MS 100u /* PWR_MGMT_1 reset -> configurable */
 #define IMU_GYRO_CONFIG 0x08u  /* +-500 deg/s (BENCH_GYRO_LSB_PER_DEG_S) */
 #define IMU_ACCEL_CONFIG 0x08u /* +-4 g (BENCH_ACCEL_LSB_PER_G) */
+/* A failed transfer this slow ran a Wire wait out (libraries/Wire/src/Wire.cpp counts 100000
+ * polls, ~10 ms; a healthy 14-byte read at 400 kHz takes ~0.45 ms, a missing chip NACKs at
+ * once): the bus is stuck.  Then Wire is left alone while the bench may move, so a stuck bus
+ * stalls loop() (and trips the step ISR's stall guard) at most once in motion. */
+#define IMU_SLOW_US 2000u
+static bool imu_bus_stuck = false;
+
+/* No Wire traffic now: the bus is stuck and the steppers may move. */
+static bool imuQuiet() {
+  bool moving = state == BENCH_STATE_RUNNING || state == BENCH_STATE_HOMING ||
+                state == BENCH_STATE_STOPPING || !stepsAtRest();
+  return imu_bus_stuck && moving;
+}
+
+/* Note a transfer that started at t0_us: a slow failure marks the bus stuck, a success not. */
+static bool imuTimed(bool ok, uint32_t t0_us) {
+  if (!ok && micros() - t0_us > IMU_SLOW_US) imu_bus_stuck = true;
+  if (ok) imu_bus_stuck = false;
+  return ok;
+}
 
 static bool imuWrite(uint8_t reg, uint8_t value) {
   Wire.beginTransmission(IMU_I2C_ADDR);
@@ -84,13 +104,18 @@ static void imuBegin(uint32_t now_ms) {
 }
 
 static void imuRead(uint32_t now_ms) {
+  if (imuQuiet()) {
+    imuFailed(now_ms);
+    return;
+  }
+  uint32_t t0_us = micros();
   imuService(now_ms);
   uint8_t b[14];
   if (imu_state == IMU_RESETTING) { /* coming up after a good WHO_AM_I: no data yet */
     imuNoData();
     return;
   }
-  if (imu_state != IMU_READY || !imuReadRegs(0x3B, b, 14)) {
+  if (!imuTimed(imu_state == IMU_READY && imuReadRegs(0x3B, b, 14), t0_us)) {
     imuFailed(now_ms);
     return;
   }

@@ -48,8 +48,12 @@ static bool estopReleasedHeld() {
 
 void stepTick() {
   ++isr_ticks;
-  if (control_ticks_ago < CONTROL_STALL_TICKS) ++control_ticks_ago;
-  else control_stalled = true;
+  if (control_ticks_ago < CONTROL_STALL_TICKS) {
+    ++control_ticks_ago;
+  } else if (!control_stalled) { /* the stall guard trips: brake; note whether anything moved */
+    control_stalled = true;
+    stall_moving = (step_rate_now[0] | step_rate_now[1] | step_rate_now[2]) != 0u;
+  }
   if (!estop_tripped && estopHeld()) estop_tripped = true; /* in the ISR: a hung loop too */
   bool stalled = control_stalled || estop_tripped;         /* brake at a_estop */
   for (uint8_t k = 0; k < 3; ++k) {

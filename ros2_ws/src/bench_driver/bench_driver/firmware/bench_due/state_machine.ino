@@ -131,9 +131,14 @@ static void homingStep(float dt, uint32_t now_ms) {
 }
 
 /* The loop was stalled (e.g. in a USB write the host never takes) and the step ISR braked:
- * latch the fault, plan from rest, and release the ISR once every axis is at rest. */
+ * latch the fault unless the bench was idle at rest (a stall there, e.g. an IMU probe on a
+ * stuck I2C bus, endangers nothing), plan from rest, and release the ISR once at rest. */
 static void handleControlStall() {
-  if (!(faults & BENCH_FAULT_CONTROL_STALL)) latchFault(BENCH_FAULT_CONTROL_STALL);
+  bool active = state == BENCH_STATE_RUNNING || state == BENCH_STATE_HOMING ||
+                state == BENCH_STATE_STOPPING;
+  if ((stall_moving || active) && !(faults & BENCH_FAULT_CONTROL_STALL)) {
+    latchFault(BENCH_FAULT_CONTROL_STALL);
+  }
   for (uint8_t k = 0; k < 3; ++k) {
     axes[k].vel = 0.0f;
     setStepVelocity(k, 0.0f);
