@@ -147,6 +147,10 @@ class MujocoWorld(WorldBase):
         self._foot_scale = float(scale)
         self._set_foot_contact()
 
+    def set_joint_friction(self, torque_nm: float) -> None:
+        """Coulomb friction of the eight motor joints [N·m at the link] (``dof_frictionloss``)."""
+        self.model.dof_frictionloss[self._mv] = float(torque_nm)
+
     def set_friction(self, foot_friction: float) -> None:
         """The feet's friction coefficient (combined with the platform's by product)."""
         mu = foot_friction * self.cfg.bench.friction

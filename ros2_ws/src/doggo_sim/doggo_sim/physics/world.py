@@ -237,6 +237,18 @@ class DoggoWorld(WorldBase):
         for a in self._foot_links:
             self._p.changeDynamics(self.robot, a, contactStiffness=k, contactDamping=c)
 
+    def set_joint_friction(self, torque_nm: float) -> None:
+        """Coulomb friction of the eight motor joints [N·m at the link]: PyBullet's velocity
+        motor held at 0 with this largest force, beside the cascade's joint torques."""
+        pb.setJointMotorControlArray(
+            self.robot,
+            self.motor_ids,
+            pb.VELOCITY_CONTROL,
+            targetVelocities=[0.0] * len(self.motor_ids),
+            forces=[float(torque_nm)] * len(self.motor_ids),
+            physicsClientId=self._cid,
+        )
+
     def set_friction(self, foot_friction: float) -> None:
         """Set the feet's lateral friction coefficient."""
         for a, _ in self.leg_lower:

@@ -43,6 +43,9 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "foot_stiffness_scale": (0.5, 2.0),
     "imu_mount_roll_rad": (-0.0524, 0.0524),
     "imu_mount_pitch_rad": (-0.0524, 0.0524),
+    # Coulomb friction at the link: up to 0.2 N·m, the torque of about 2.7 A of motor current
+    # (8.27 / KV 340 x 3:1), several times what a belt-driven outrunner loses unloaded.
+    "joint_friction_nm": (0.0, 0.2),
 }
 #: Fitted by default: all but the motor strength, which a bench recording cannot tell from the
 #: trunk mass (the dynamics go as mass / strength; docs/rig.md), so the mass stands for both.

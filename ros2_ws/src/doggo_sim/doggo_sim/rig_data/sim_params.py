@@ -31,6 +31,8 @@ class SimParams:
     imu_mount_pitch_rad: float = 0.0  #: pitch error of the IMU mount
     #: The rubber feet's Coulomb friction coefficient (combined with the platform's).
     foot_friction: float = RobotParams().foot_friction
+    #: Coulomb friction of each motor joint [N·m at the link]; the model has none.
+    joint_friction_nm: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -40,6 +42,8 @@ class SimParams:
         for name in ("trunk_mass_kg", "motor_strength", "foot_stiffness_scale", "foot_friction"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.joint_friction_nm < 0:
+            raise ValueError(f"joint_friction_nm must be >= 0, got {self.joint_friction_nm}")
         if int(self.latency_steps) != self.latency_steps or not (
             0 <= self.latency_steps <= MAX_LATENCY_STEPS
         ):
@@ -88,7 +92,7 @@ def save_sim_params(params: SimParams, path: Path | str, comment: str = "") -> P
 def apply_to_env(env: Any, params: SimParams) -> None:
     """Put the physics of ``params`` into a ``DoggoBalanceEnv`` without randomisation.
 
-    Its world keeps the motor strength, foot stiffness and friction over resets, and the env keeps its
+    Its world keeps the motor strength, foot stiffness and frictions over resets, and the env keeps its
     IMU mount rotation where randomisation is off; the trunk mass and the delay go into the
     env's configs instead (``EpisodeConfig.trunk_mass_kg``, ``NoiseConfig.latency_steps``).
     """
@@ -99,4 +103,5 @@ def apply_to_env(env: Any, params: SimParams) -> None:
     env.world.set_motor_strength(params.motor_strength)
     env.world.set_foot_stiffness_scale(params.foot_stiffness_scale)
     env.world.set_friction(params.foot_friction)
+    env.world.set_joint_friction(params.joint_friction_nm)
     env._mount = from_rpy(params.imu_mount_roll_rad, params.imu_mount_pitch_rad, 0.0)

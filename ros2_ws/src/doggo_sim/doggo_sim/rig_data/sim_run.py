@@ -41,11 +41,12 @@ def policy_controller(path: str | None = None) -> Callable[[np.ndarray], np.ndar
 
 
 def apply_params(world: DoggoWorld, params: SimParams) -> None:
-    """Set the world's trunk mass, motor strength, foot stiffness and friction to ``params``."""
+    """Set the world's trunk mass, motor strength, foot stiffness and frictions to ``params``."""
     world.set_trunk_mass(params.trunk_mass_kg)
     world.set_motor_strength(params.motor_strength)
     world.set_foot_stiffness_scale(params.foot_stiffness_scale)
     world.set_friction(params.foot_friction)
+    world.set_joint_friction(params.joint_friction_nm)
 
 
 def _row(world: DoggoWorld, mount: tuple[float, ...], t: float) -> dict[str, Any]:
