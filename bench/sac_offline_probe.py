@@ -101,7 +101,7 @@ def main() -> None:
     env = Monitor(NormalizedObservation(make_env(cfg)))
     model = new_model(cfg, env)
     if args.cql_weight > 0:
-        model.critic.optimizer = CQLCriticOptimizer(  # type: ignore[assignment]
+        model.critic.optimizer = CQLCriticOptimizer(  # type: ignore[assignment]  # duck-typed: step / zero_grad
             model, model.critic.optimizer, args.cql_weight, args.cql_actions
         )
     t0 = time.time()
