@@ -5,10 +5,9 @@ Imports rclpy and message packages: use only from node modules, never from the c
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, TypeVar
+from typing import TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
@@ -108,19 +107,6 @@ def make_executor(kind: str, context: Context) -> Executor:
     raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {kind!r}")
 
 
-def declare_executor_parameter(node: Node) -> str:
-    """Declare the read-only ``executor`` parameter (default ``events``); return its value.
-
-    ValueError names the choices when the value is not one of :data:`EXECUTORS`.
-    """
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    value = node.declare_parameter("executor", "events", ParameterDescriptor(read_only=True)).value
-    if value not in EXECUTORS:
-        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {value!r}")
-    return str(value)
-
-
 def spin_until_signal(
     node: Node,
     signals: Sequence[int] = (2, 15),
@@ -203,16 +189,3 @@ def run_node(
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-def parameter_defaults(config: Any, **by_name: Any) -> dict[str, Any]:
-    """ROS parameter name -> default, one per field of a node's config dataclass, in field order.
-
-    Tuples become lists (ROS arrays); ``by_name`` replaces a field's default, e.g. with a
-    ``Parameter.Type`` where an empty list would not say the array's type.
-    """
-    defaults = {}
-    for f in dataclasses.fields(config):
-        value = getattr(config, f.name)
-        defaults[f.name] = list(value) if isinstance(value, tuple) else value
-    return {**defaults, **by_name}
