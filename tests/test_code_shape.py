@@ -21,15 +21,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
 MAX_FUNCTION_LINES = 60
 MAX_CLASS_LINES = 300
-#: Files outside doggo_sim still being shrunk (issue 32 item 3) by their packages' owners:
-#: a package's size test is an expected failure while every offender is in one of these, and
-#: fails once one of them is within the limits (then remove it here).  Empty it when done.
-SIZE_PENDING: frozenset[str] = frozenset(
-    {
-        "doggo_hw/doggo_hw/imu_node.py",
-        "doggo_hw/doggo_hw/odrive_node.py",
-    }
-)
 #: Modules of import cycles outside the ``learning/``, ``experiments/``, ``node/`` and
 #: ``emulation/`` work of issue 32 item 4, left to their owners: the cycle test is an expected
 #: failure while every cycle lies within these, and fails once one of them is in none (then
@@ -170,11 +161,6 @@ def test_functions_and_classes_stay_small(pkg):
         if name.split(".")[0] == pkg
         for line in oversized(path)
     ]
-    files = {line.split(":")[0] for line in bad}
-    stale = {f for f in SIZE_PENDING if f.split("/")[0] == pkg} - files
-    assert not stale, f"SIZE_PENDING lists files now within the limits: {sorted(stale)}"
-    if bad and pkg != "doggo_sim" and files <= SIZE_PENDING:
-        pytest.xfail("still being shrunk:\n" + "\n".join(bad))
     assert not bad, "over the size limits:\n" + "\n".join(bad)
 
 

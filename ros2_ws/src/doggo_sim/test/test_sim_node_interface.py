@@ -1,5 +1,6 @@
 """sim_node as a process: its graph is its INTERFACE, its parameters are checked at start and
-on set (each by its own check, the bench ones together as a profile), and a change applies."""
+on set (each by its own check, the bench ones together as a profile), and a change applies.
+(The README's Interface section against INTERFACE: tests/test_node_interfaces.py.)"""
 
 from __future__ import annotations
 
@@ -82,12 +83,3 @@ def test_a_bad_start_value_stops_the_node_with_its_reason(ros, params, reason):
     proc = ros.start(MODULE, **params)
     assert proc.wait(60.0) == 2
     assert reason in proc.stderr()
-
-
-def test_readme_interface_is_the_declared_one():
-    """The package README's ``## Interface`` section is ``interface_markdown(INTERFACE)``."""
-    from pathlib import Path
-
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme.split("\n## Interface\n\n", 1)[1].split("\n## ", 1)[0]
-    assert section.rstrip() == node_params.interface_markdown(sim_node.INTERFACE).rstrip()
