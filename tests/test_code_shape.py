@@ -25,16 +25,7 @@ MAX_CLASS_LINES = 300
 #: ``emulation/`` work of issue 32 item 4, left to their owners: the cycle test is an expected
 #: failure while every cycle lies within these, and fails once one of them is in none (then
 #: remove it here).  Empty it when done.
-CYCLES_PENDING: frozenset[str] = frozenset(
-    {
-        # SimConfig lives in physics.world, which world_base / mujoco_world / engine import
-        # (TYPE_CHECKING), while world imports engine's check_engine (lazily).
-        "doggo_sim.physics.engine",
-        "doggo_sim.physics.mujoco_world",
-        "doggo_sim.physics.world",
-        "doggo_sim.physics.world_base",
-    }
-)
+CYCLES_PENDING: frozenset[str] = frozenset()
 
 
 @cache

@@ -7,18 +7,17 @@ same parameters.  :func:`make_world` builds the one a :class:`SimConfig` names.
 
 from __future__ import annotations
 
-from importlib import metadata
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from doggo_sim.physics.sim_config import ENGINES as ENGINES  # re-exported
+from doggo_sim.physics.sim_config import SimConfig
+from doggo_sim.physics.sim_config import check_engine as check_engine
+from doggo_sim.physics.sim_config import engine_version as engine_version
+
 if TYPE_CHECKING:
     from bench_driver.profiles import DisturbanceProfile
-    from doggo_sim.physics.world import SimConfig
-
-#: The engines a world can run on; the first is the default.
-ENGINES = ("pybullet", "mujoco")
-_DISTRIBUTIONS = {"pybullet": "pybullet", "mujoco": "mujoco"}
 
 
 class World(Protocol):
@@ -56,21 +55,9 @@ class World(Protocol):
     def close(self) -> None: ...
 
 
-def check_engine(name: str) -> str:
-    """``name`` if it is an engine, else ValueError naming the choices."""
-    if name not in ENGINES:
-        raise ValueError(f"unknown engine {name!r}; expected one of {', '.join(ENGINES)}")
-    return name
-
-
-def engine_version(name: str) -> str:
-    """The installed version of an engine's Python distribution."""
-    return metadata.version(_DISTRIBUTIONS[check_engine(name)])
-
-
 def make_world(cfg: SimConfig | None = None, gui: bool = False) -> World:
     """The world of ``cfg.engine`` (PyBullet unless the config says otherwise)."""
-    from doggo_sim.physics.world import DoggoWorld, SimConfig
+    from doggo_sim.physics.world import DoggoWorld
 
     cfg = cfg or SimConfig()
     if check_engine(cfg.engine) == "mujoco":

@@ -16,7 +16,7 @@ from doggo_policy.kinematics import motors_to_leg
 from doggo_policy.metrics import tilt_from_quaternion
 
 if TYPE_CHECKING:
-    from doggo_sim.physics.world import SimConfig
+    from doggo_sim.physics.sim_config import SimConfig
 
 _LOWER = np.array(contract.JOINT_LOWER_RAD)
 _UPPER = np.array(contract.JOINT_UPPER_RAD)
