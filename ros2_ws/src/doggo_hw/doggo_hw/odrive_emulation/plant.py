@@ -34,7 +34,9 @@ class AxisPlant(Protocol):
 
         ``armed`` is true while current flows: in CLOSED_LOOP_CONTROL the plant should track
         ``input_pos_turns`` with at most ``current_lim_a`` (in velocity control the target is
-        the axis's own latest position, so only the cascade's damping acts); during an
+        the axis's own latest position: the simulator's position term is zero at each access
+        and grows only until the next, so damping is approximated, not exact; its own
+        current limit applies); during an
         encoder offset calibration ``input_pos_turns`` is the open-loop scan's rotor angle and
         ``current_lim_a`` the calibration current.  When false, no current flows.  Iq is the
         current in the encoder's frame (torque / Kt).
