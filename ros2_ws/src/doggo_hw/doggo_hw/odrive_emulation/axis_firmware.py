@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, cast
+from typing import Protocol, cast
 
 from odrive import enums
 
@@ -31,10 +31,15 @@ from doggo_hw.odrive_emulation.firmware_config import (
     STARTUP,
     STATE_PICKUP_S,
     WATCHDOG_ERROR,
+    BoardCfg,
 )
 
-if TYPE_CHECKING:
-    from doggo_hw.odrive_emulation.board import EmulatedBoard
+
+class BrakeHost(Protocol):
+    """What an axis needs of its board: the brake resistor's configuration and state."""
+
+    config: BoardCfg
+    brake_armed: bool
 
 
 def set_state(ax: AxisSim, state: int) -> None:
@@ -69,7 +74,7 @@ def task_chain(ax: AxisSim, req: int) -> list[int]:
 class AxisFirmware:
     """The state machine of the axes of one board (board-level inputs: the brake resistor)."""
 
-    def __init__(self, board: EmulatedBoard) -> None:
+    def __init__(self, board: BrakeHost) -> None:
         self.board = board
 
     # ------------------------------------------------------------------ time

@@ -10,7 +10,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import odrive
 from odrive import enums
+
+#: The exception a dead fibre object raises on access (``fibre.libfibre.ObjectLostError``).
+ObjectLostError: type[Exception] = odrive.fibre.ObjectLostError
 
 #: The emulated motor's pole pairs (T-motor MN5212).
 POLE_PAIRS = 11
