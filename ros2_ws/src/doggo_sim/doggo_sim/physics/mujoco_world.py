@@ -26,7 +26,7 @@ from doggo_sim.physics.robot_model import knee_angles
 from doggo_sim.physics.world_base import WorldBase, checked_targets
 
 if TYPE_CHECKING:
-    from doggo_sim.physics.world import SimConfig
+    from doggo_sim.physics.sim_config import SimConfig
 
 
 def compile_model(xml: str) -> mujoco.MjModel:
@@ -44,6 +44,16 @@ def _wxyz_to_xyzw(q: np.ndarray) -> tuple[float, float, float, float]:
     return (float(q[1]), float(q[2]), float(q[3]), float(q[0]))
 
 
+def _strided(addresses: list[int], what: str) -> slice:
+    """Evenly spaced addresses as one slice (a view of MjData's arrays, not a copy); the
+    generated model lays every group of joints out that way (ValueError if not)."""
+    a = [int(x) for x in addresses]
+    step = a[1] - a[0] if len(a) > 1 else 1
+    if step < 1 or a != list(range(a[0], a[0] + step * len(a), step)):
+        raise ValueError(f"the model's {what} addresses {a} are not evenly spaced")
+    return slice(a[0], a[-1] + 1, step)
+
+
 class MujocoWorld(WorldBase):
     """One MuJoCo model and data holding the robot and the bench (``DoggoWorld``'s API)."""
 
@@ -54,6 +64,7 @@ class MujocoWorld(WorldBase):
         self.model = m = compile_model(scene_mjcf(cfg.robot, cfg.bench, cfg.physics_dt))
         self.data = mujoco.MjData(m)
         self._ids(m)
+        self._views()
         self.profile = DisturbanceProfile(ProfileConfig(mode="off"))
         self.frozen = False
         self.t = 0.0
@@ -76,11 +87,11 @@ class MujocoWorld(WorldBase):
         motors = [jid(n) for n in contract.JOINT_NAMES]
         knees = [jid(f"{n}_knee") for n in contract.JOINT_NAMES]
         bench = [jid(n) for n in ("bench_z", "bench_pitch_joint", "bench_roll_joint")]
-        self._mq = np.array([m.jnt_qposadr[j] for j in motors])
-        self._mv = np.array([m.jnt_dofadr[j] for j in motors])
+        self._mq = _strided([m.jnt_qposadr[j] for j in motors], "motor qpos")
+        self._mv = _strided([m.jnt_dofadr[j] for j in motors], "motor dof")
         self._kq = np.array([m.jnt_qposadr[j] for j in knees])
-        self._bq = np.array([m.jnt_qposadr[j] for j in bench])
-        self._bv = np.array([m.jnt_dofadr[j] for j in bench])
+        self._bq = _strided([m.jnt_qposadr[j] for j in bench], "bench qpos")
+        self._bv = _strided([m.jnt_dofadr[j] for j in bench], "bench dof")
         self._trunk = bid("base_link")
         self._fq = m.jnt_qposadr[jid("trunk")]
         self._fv = m.jnt_dofadr[jid("trunk")]
@@ -95,6 +106,14 @@ class MujocoWorld(WorldBase):
         self._platform_geom = gid("platform")
         pid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_PAIR, n)  # noqa: E731
         self._foot_pairs = [pid(f"{leg}_foot") for leg in contract.LEG_NAMES]
+
+    def _views(self) -> None:
+        """Views of MjData's arrays the hot path reads and writes (its buffers live as long
+        as ``self.data``, which the world never replaces)."""
+        d = self.data
+        self._qpos, self._qpos_m, self._qvel_m = d.qpos, d.qpos[self._mq], d.qvel[self._mv]
+        self._qpos_b, self._qvel_b = d.qpos[self._bq], d.qvel[self._bv]
+        self._frc_m = d.qfrc_applied[self._mv]
 
     # ----------------------------------------------------------------------------------------
     def _set_foot_contact(self) -> None:
@@ -180,12 +199,12 @@ class MujocoWorld(WorldBase):
         self.t = 0.0
         mujoco.mj_resetData(m, d)
         bench0 = self._bench_targets(0.0)
-        d.qpos[self._bq] = bench0
+        self._qpos_b[:] = bench0
         self._bench_next = bench0
         depth = 0.0
         for i in range(len(contract.LEG_NAMES)):
             ma, mb = q[2 * i], q[2 * i + 1]
-            d.qpos[self._mq[2 * i : 2 * i + 2]] = (ma, mb)
+            self._qpos_m[2 * i : 2 * i + 2] = (ma, mb)
             d.qpos[self._kq[2 * i : 2 * i + 2]] = knee_angles(ma, mb, self.cfg.robot)
             depth = max(depth, -foot_position(ma, mb)[1])
         self._refresh()
@@ -206,29 +225,29 @@ class MujocoWorld(WorldBase):
         n, dt, cdt = self.cfg.physics_substeps, self.cfg.physics_dt, self.cfg.control_dt
         prev = self._bench_next
         self._bench_next = nxt = self._bench_targets(self.t + cdt)
-        bench_vel, tgt_l, strength = (nxt - prev) / cdt, tgt.tolist(), self._strength
-        for k in range(n):
-            # The stiff drives: the platform on the profile's straight line through the period.
-            d.qpos[self._bq] = prev + (k / n) * (nxt - prev)
-            d.qvel[self._bv] = bench_vel
+        # The stiff drives: the platform on the profile's straight line through the period
+        # (plain floats: three values, cheaper than numpy's per-call cost; the same operations).
+        p0, delta = prev.tolist(), (nxt - prev).tolist()
+        bench_vel = [x / cdt for x in delta]
+        bench_q = [[a + (k / n) * b for a, b in zip(p0, delta, strict=True)] for k in range(n)]
+        tgt_l, strength = tgt.tolist(), self._strength
+        for k in range(n):  # views of MjData's arrays (_views): no index arrays, no copies
+            self._qpos_b[:] = bench_q[k]
+            self._qvel_b[:] = bench_vel
             q, dq = self._sense.estimates(
-                d.qpos[self._mq].tolist(), d.qvel[self._mv].tolist(), advance=True
+                self._qpos_m.tolist(), self._qvel_m.tolist(), advance=True
             )
-            tau = self._act.torques(tgt_l, q, dq)
-            d.qfrc_applied[self._mv] = [strength * x for x in tau]
+            self._frc_m[:] = [strength * x for x in self._act.torques(tgt_l, q, dq)]
             mujoco.mj_step(m, d)
             self.t += dt
-        if not np.all(np.isfinite(d.qpos)):
+        if not np.isfinite(self._qpos).all():
             raise FloatingPointError("MuJoCo's state diverged (non-finite positions)")
         self._refresh()
         self._measure()
 
     def _measure(self) -> None:
         """What the bridge reads now (estimates, the controller's torque output)."""
-        d = self.data
-        q, dq = self._sense.estimates(
-            d.qpos[self._mq].tolist(), d.qvel[self._mv].tolist(), advance=False
-        )
+        q, dq = self._sense.estimates(self._qpos_m.tolist(), self._qvel_m.tolist(), advance=False)
         self.torques = np.array(self._act.torques(self.targets.tolist(), q, dq))
         self._measured = (np.array(q), np.array(dq))
 
@@ -240,7 +259,7 @@ class MujocoWorld(WorldBase):
 
     def true_joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The engine's joint positions [rad] and velocities [rad/s]."""
-        return self.data.qpos[self._mq].copy(), self.data.qvel[self._mv].copy()
+        return self._qpos_m.copy(), self._qvel_m.copy()
 
     def trunk_pose(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
         """Trunk position [m] and orientation (x, y, z, w) in the world."""
@@ -274,7 +293,7 @@ class MujocoWorld(WorldBase):
 
     def bench_joint_positions(self) -> tuple[float, float, float]:
         """The platform's z [m], pitch and roll [rad] as its joints stand now."""
-        z, pitch, roll = (float(x) for x in self.data.qpos[self._bq])
+        z, pitch, roll = self._qpos_b.tolist()
         return z, pitch, roll
 
     def platform_orientation(self) -> tuple[float, float, float, float]:
