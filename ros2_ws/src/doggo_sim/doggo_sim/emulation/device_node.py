@@ -127,7 +127,8 @@ def _odrive_node(
         context=context,
         parameter_overrides=[Parameter("config", value=args.config)],
     )
-    healthy = (BoardState.ACTIVE, BoardState.HOLD, BoardState.IDLE)
+    # DAMPED is what IDLE was before the damped safe state: armed, waiting for commands.
+    healthy = (BoardState.ACTIVE, BoardState.HOLD, BoardState.IDLE, BoardState.DAMPED)
 
     def odrive_status() -> None:
         st = odrive.bridge.status()
