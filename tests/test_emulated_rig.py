@@ -118,6 +118,8 @@ def _compare(js, snap, targets: list[float]) -> tuple[list[str], dict]:
         pos, eff = by_name[j]
         q, tau = snap.q[i], snap.tau[i]
         figures[j] = {"target": targets[i], "sim_q": q, "js_q": pos, "sim_tau": tau, "js_eff": eff}
+        if not (math.isfinite(pos) and math.isfinite(eff)):  # NaN compares False below
+            failures.append(f"{j}: /joint_states position {pos} rad, effort {eff} N·m")
         if abs(q - targets[i]) > 0.02:
             failures.append(f"{j}: sim joint {q:.4f} rad, target {targets[i]:.4f}")
         if abs(pos - q) > 0.005:
