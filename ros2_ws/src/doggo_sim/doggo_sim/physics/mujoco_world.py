@@ -41,7 +41,8 @@ def compile_model(xml: str) -> mujoco.MjModel:
 
 
 def _wxyz_to_xyzw(q: np.ndarray) -> tuple[float, float, float, float]:
-    return (float(q[1]), float(q[2]), float(q[3]), float(q[0]))
+    w, x, y, z = q.tolist()
+    return (x, y, z, w)
 
 
 def _strided(addresses: list[int], what: str) -> slice:
@@ -263,11 +264,8 @@ class MujocoWorld(WorldBase):
 
     def trunk_pose(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
         """Trunk position [m] and orientation (x, y, z, w) in the world."""
-        qp = self.data.qpos
-        pos = qp[self._fq : self._fq + 3]
-        return (float(pos[0]), float(pos[1]), float(pos[2])), _wxyz_to_xyzw(
-            qp[self._fq + 3 : self._fq + 7]
-        )
+        x, y, z, qw, qx, qy, qz = self._qpos[self._fq : self._fq + 7].tolist()
+        return (x, y, z), (qx, qy, qz, qw)
 
     def trunk_velocity(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """Trunk linear [m/s] and angular [rad/s] velocity in the world."""
