@@ -30,6 +30,7 @@ setup(
             "train = doggo_sim.learning.train:main",
             "sweep = doggo_sim.learning.sweep:main",
             "distill = doggo_sim.learning.distill:main",
+            "pipeline = doggo_sim.learning.pipeline:main",
             "acceptance = doggo_sim.experiments.acceptance:main",
             "emulated_rig = doggo_sim.emulation.rig:main",
             "report = doggo_sim.experiments.report:main",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import platform
 import subprocess
 from importlib import metadata
 from pathlib import Path
@@ -12,9 +14,10 @@ TRAINING_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "pybullet", "num
 
 
 def git_commit(where: Path | None = None) -> dict[str, Any] | None:
-    """The commit of the checkout holding ``where`` (this package by default) and whether its
-    tracked files had changes; None outside a git checkout."""
-    cwd = str((where or Path(__file__)).resolve().parent)
+    """The commit of the checkout holding ``where`` (a file or a directory; this package by
+    default) and whether its tracked files had changes; None outside a git checkout."""
+    path = (where or Path(__file__)).resolve()
+    cwd = str(path if path.is_dir() else path.parent)
     try:
         head = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, check=True
@@ -40,6 +43,21 @@ def versions(names: tuple[str, ...] = TRAINING_PACKAGES) -> dict[str, str | None
         except metadata.PackageNotFoundError:
             out[name] = None
     return out
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def environment(lock: Path) -> dict[str, Any]:
+    """The interpreter, the training packages' versions and ``lock``'s (``requirements.lock``)
+    SHA-256: what a rerun needs to install the same libraries."""
+    return {
+        "python": platform.python_version(),
+        "versions": versions(),
+        "requirements_lock_sha256": file_sha256(lock),
+    }
 
 
 def training_provenance(step: int, selection_score: float | None) -> dict[str, Any]:

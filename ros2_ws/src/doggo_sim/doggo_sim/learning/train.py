@@ -136,6 +136,12 @@ def _parser() -> argparse.ArgumentParser:
         "--eval-every", type=cli.non_negative_int, help="steps between deterministic evaluations"
     )
     ap.add_argument("--randomize", action="store_true", help="enable domain randomisation")
+    ap.add_argument(
+        "--learning-starts",
+        type=cli.non_negative_int,
+        help="env steps before SAC's first update (sac.learning_starts; the pipeline's smoke "
+        "runs scale it with their steps)",
+    )
     start = ap.add_mutually_exclusive_group()
     start.add_argument(
         "--resume",
@@ -162,6 +168,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         overrides["eval"] = {"every_steps": args.eval_every}
     if args.randomize:
         overrides["randomization"] = {"enabled": True}
+    if args.learning_starts is not None:
+        overrides["sac"] = {"learning_starts": args.learning_starts}
     return overrides
 
 
