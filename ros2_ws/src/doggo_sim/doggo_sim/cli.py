@@ -15,6 +15,8 @@ A flag names the quantity and its SI unit the way the nodes' ROS parameters do, 
 ``--engine``               physics engine: ``pybullet`` (default, trained on) or ``mujoco``
 ``--policy``               TorchScript policy file (default: the bundled one)
 ``--json``                 write the tool's result JSON to this file
+``--sim-params``           an ``identify`` parameter overlay (``sim_params.yaml``; sim_node's
+                           ``sim_params``, train's ``env.sim_params``)
 ``--out-dir`` / ``--run-dir``  the directory a report / a training run writes
 ``--workers``, ``--ray-address``, ``--no-progress``  how runs are spread and shown
 =========================  =====================================================================
@@ -104,6 +106,16 @@ def add_engine(ap: argparse.ArgumentParser) -> None:
 def add_policy(ap: argparse.ArgumentParser) -> None:
     """``--policy``."""
     ap.add_argument("--policy", help="TorchScript policy file (default: the bundled one)")
+
+
+def add_sim_params(ap: argparse.ArgumentParser, what: str = "") -> None:
+    """``--sim-params``: an ``identify`` overlay file (the tool loads it with
+    :func:`doggo_sim.rig_data.sim_params.load_overlay`: a bad file is one line, exit 2)."""
+    ap.add_argument(
+        "--sim-params",
+        help="identify's sim_params.yaml (trunk mass, motor strength, delay, feet, IMU mount)"
+        + (f": {what}" if what else ""),
+    )
 
 
 def add_json(ap: argparse.ArgumentParser, required: bool = False) -> None:

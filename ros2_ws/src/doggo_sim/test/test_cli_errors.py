@@ -16,6 +16,17 @@ def _bad_inputs(tmp: Path) -> dict[str, list[str]]:
     (tmp / "broken.yaml").write_text("sac: {gamma: 0.5\nseed: 1\n")
     (tmp / "typo.yaml").write_text("sac: {gama: 0.5}\n")
     (tmp / "a_file").write_text("")
+    (tmp / "sim_params.yaml").write_text("motor_strenght: 0.9\n")  # an identify overlay, misspelt
+    (tmp / "sim_params_broken.yaml").write_text("trunk_mass_kg: [4.0\n")
+    (tmp / "ok.yaml").write_text("motor_strength: 0.9\n")
+    (tmp / "train_overlay.yaml").write_text(
+        f"env: {{sim_params: {tmp / 'sim_params.yaml'}}}\nrandomization: {{enabled: false}}\n"
+    )
+    (tmp / "train_randomised.yaml").write_text(f"env: {{sim_params: {tmp / 'ok.yaml'}}}\n")
+    bad, broken = (
+        ["--sim-params", str(tmp / "sim_params.yaml")],
+        str(tmp / "sim_params_broken.yaml"),
+    )
     return {
         "train: YAML syntax error": ["train", "--config", str(tmp / "broken.yaml")],
         "train: unknown key": ["train", "--config", str(tmp / "typo.yaml")],
@@ -26,6 +37,19 @@ def _bad_inputs(tmp: Path) -> dict[str, list[str]]:
         "distill: no such policy": ["distill", "--policy", str(tmp / "missing.pt")],
         "evaluate: bad condition": ["evaluate", "--conditions", "100-90"],
         "evaluate: not a policy file": ["evaluate", "--policy", str(tmp / "garbage.pt")],
+        "evaluate: bad sim params": ["evaluate", *bad],
+        "evaluate: sim params not YAML": ["evaluate", "--sim-params", broken],
+        "evaluate: no such sim params": ["evaluate", "--sim-params", str(tmp / "missing.yaml")],
+        "report: bad sim params": ["report", *bad],
+        "report: no such sim params": ["report", "--sim-params", str(tmp / "missing.yaml")],
+        "emulated_rig: bad sim params": ["emulated_rig", *bad],
+        "emulated_rig: sim params not YAML": ["emulated_rig", "--sim-params", broken],
+        "train: bad env.sim_params": ["train", "--config", str(tmp / "train_overlay.yaml")],
+        "train: env.sim_params with randomisation": [
+            "train",
+            "--config",
+            str(tmp / "train_randomised.yaml"),
+        ],
     }
 
 
@@ -41,6 +65,15 @@ def _bad_inputs(tmp: Path) -> dict[str, list[str]]:
         "distill: no such policy",
         "evaluate: bad condition",
         "evaluate: not a policy file",
+        "evaluate: bad sim params",
+        "evaluate: sim params not YAML",
+        "evaluate: no such sim params",
+        "report: bad sim params",
+        "report: no such sim params",
+        "emulated_rig: bad sim params",
+        "emulated_rig: sim params not YAML",
+        "train: bad env.sim_params",
+        "train: env.sim_params with randomisation",
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, case: str) -> None:
@@ -57,6 +90,14 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, case: str) -> None:
     assert "Traceback" not in done.stderr, done.stderr[-1500:]
     last = done.stderr.strip().splitlines()[-1]
     assert last.startswith(f"{tool}: error:"), last
+    if "sim params" in case or "sim_params" in case:  # the overlay is named, and what is wrong
+        assert "sim_params" in last or "--sim-params" in last, last
+        assert (
+            ("motor_strenght" in last)
+            or ("No such file" in last)
+            or ("line" in last)
+            or ("randomisation" in last)
+        ), last
 
 
 def test_an_output_dir_is_checked_without_being_left_behind(tmp_path: Path) -> None:

@@ -56,7 +56,9 @@ the emulated firmware shares the host's CPU, so a host stall on a loaded machine
 ``--device-executor``, ``--interlock rig|devices|off`` (bench_node's interlock: ``rig``, the
 default, waits for every board armed, the IMU's bias and ``balance`` running; ``devices``
 leaves out ``balance``, for a run with the joints held), ``--engine pybullet|mujoco`` (the physics behind the devices; the stand
-needs PyBullet).  Exit codes: 0 done, 1 devices not ready, 3 an ODrive board faulted
+needs PyBullet), ``--sim-params FILE`` (an ``identify`` overlay: the world's trunk mass, motor
+strength, feet and joint friction and the emulated IMU's mount; its ``latency_steps`` does not
+apply, the rig's delay is its own device path's).  Exit codes: 0 done, 1 devices not ready, 3 an ODrive board faulted
 during the run.  Arguments after ``--ros-args`` go to every node (remaps, log levels).
 """
 
@@ -76,6 +78,7 @@ import rclpy
 
 from bench_driver.due_emulator import DueEmulator
 from bench_driver.profiles import DEFAULT_AMPLITUDE_M
+from doggo_policy.orientation import from_rpy
 from doggo_policy.ros_util import EXECUTORS
 from doggo_sim import cli
 from doggo_sim.emulation.device_node import DEVICES
@@ -83,6 +86,7 @@ from doggo_sim.emulation.shared_state import SharedRigState
 from doggo_sim.emulation.sim_devices import SimRig, rig_config_yaml
 from doggo_sim.experiments.conditions import NAMED_CONDITIONS
 from doggo_sim.physics.engine import World
+from doggo_sim.rig_data.sim_params import SimParams, apply_to_world
 
 NODE_LOG = "emulated_rig"
 
@@ -139,11 +143,19 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         "devices (without balance: a run with the joints held), off",
     )
     cli.add_engine(ap)
-    args = ap.parse_args(argv)
+    cli.add_sim_params(ap, "the world's physics and the IMU mount (not its delay)")
+    return _checked(ap, ap.parse_args(argv))
+
+
+def _checked(ap: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.Namespace:
+    """The flags checked together (``ap.error``: one line, exit 2), the named condition's
+    settings filled in and the ``--sim-params`` overlay loaded (``args.overlay``)."""
     from doggo_sim.physics.engine import check_engine
+    from doggo_sim.rig_data.sim_params import load_overlay
 
     try:
         check_engine(args.engine)
+        args.overlay = load_overlay(args.sim_params) if args.sim_params else None
     except ValueError as exc:
         ap.error(str(exc))
     if args.stand and args.engine != "pybullet":
@@ -158,14 +170,29 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
-def _world(engine: str) -> World | None:
-    """The world of ``--engine`` (None: SimRig's own default, the PyBullet world)."""
-    if engine == "pybullet":
+def _world(engine: str, overlay: SimParams | None = None) -> World | None:
+    """The world of ``--engine`` with the physics of ``--sim-params`` (None: SimRig's own
+    default, the PyBullet world)."""
+    if engine == "pybullet" and overlay is None:
         return None
     from doggo_sim.physics.engine import make_world
     from doggo_sim.physics.world import SimConfig
 
-    return make_world(SimConfig(engine=engine))
+    world = make_world(SimConfig(engine=engine))
+    if overlay is not None:
+        apply_to_world(world, overlay)
+    return world
+
+
+def make_sim(args: argparse.Namespace, shared: SharedRigState | None = None) -> SimRig:
+    """The physics of the flags: ``--engine``, ``--stand`` and ``--sim-params`` (``args.overlay``,
+    loaded by :func:`parse_args`)."""
+    overlay: SimParams | None = args.overlay
+    mount = (0.0, 0.0, 0.0, 1.0)
+    if overlay is not None:
+        mount = from_rpy(overlay.imu_mount_roll_rad, overlay.imu_mount_pitch_rad, 0.0)
+    world = _world(args.engine, overlay)
+    return SimRig(world=world, stand=args.stand, shared=shared, imu_mount=mount)
 
 
 class EmulatedRigProcess:
@@ -179,7 +206,11 @@ class EmulatedRigProcess:
         cfg_path.write_text(rig_config_yaml(watchdog_timeout_s=args.watchdog_timeout_s))
         self.config_path = str(cfg_path)
         self.shared = SharedRigState.create()
-        self.sim = SimRig(world=_world(args.engine), stand=args.stand, shared=self.shared)
+        self.sim = make_sim(args, self.shared)
+        if args.overlay is not None:
+            self.log.info(
+                f"sim params {args.sim_params}: {args.overlay.as_dict()} (delay: the rig's own)"
+            )
         self.due = DueEmulator(self.sim.bench_measure, seed=args.seed).start()
         self.stop_event = threading.Event()
         common = ["--shm", self.shared.name, "--seed", str(args.seed)]

@@ -8,7 +8,9 @@ steps) per tick, in one thread.  The device emulators of ``doggo_hw`` and ``benc
 * MPU9250 (:class:`doggo_hw.mpu9250_emulator.Mpu9250Emulator`): its ``motion`` callable is
   :meth:`SimRig.imu_motion`: trunk orientation in the world, trunk angular velocity in the
   trunk frame, trunk linear acceleration in the world (the emulator adds gravity as
-  ``R^T (a - g)``, so the chip reads +9.81 on z at rest).  IMU frame = trunk frame.
+  ``R^T (a - g)``, so the chip reads +9.81 on z at rest).  IMU frame = trunk frame, or the
+  trunk frame turned by ``imu_mount`` (an ``identify`` overlay's mount error, applied as the
+  env's observation applies it: ``q_imu = q_trunk * q_mount``).
 * ODrive boards (:class:`doggo_hw.odrive_emulator.EmulatedRig`): each axis's plant is a
   :class:`SimMotorPlant` (see there for the motor model and its sign conventions).
 * Arduino Due (:class:`bench_driver.due_emulator.DueEmulator`): its ``measure`` callback is
@@ -39,6 +41,7 @@ import yaml
 from bench_driver.due_emulator import BenchSample
 from bench_driver.profiles import BenchGeometry, strokes_for_pose
 from doggo_policy import contract
+from doggo_policy.orientation import multiply
 from doggo_sim.emulation.shared_state import Snapshot
 from doggo_sim.physics.bullet import pb
 from doggo_sim.physics.engine import World
@@ -129,8 +132,11 @@ class SimRig:
         stand_height_m: float = 0.15,
         settle_s: float = 0.5,
         shared: Any = None,
+        imu_mount: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0),
     ) -> None:
         self.world = world or DoggoWorld(SimConfig())
+        #: The IMU's mount rotation in the trunk frame (x, y, z, w).
+        self.imu_mount = imu_mount
         #: Optional :class:`~doggo_sim.emulation.shared_state.SharedRigState`: joint targets come
         #: from it and every snapshot goes to it (device processes of ``emulated_rig``).
         self.shared = shared
@@ -198,6 +204,8 @@ class SimRig:
         p = getattr(w, "bullet", None)  # None: a world on another engine
         q, dq, tau = w.joint_states()
         _pos, quat = w.trunk_pose()
+        if self.imu_mount != (0.0, 0.0, 0.0, 1.0):  # the IMU's frame, turned on its mount
+            quat = multiply(quat, self.imu_mount)
         v_world, omega = w.trunk_velocity()
         rot = rotation_matrix(quat, p)
         v = np.asarray(v_world)

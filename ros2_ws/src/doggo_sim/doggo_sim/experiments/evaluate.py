@@ -102,11 +102,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--velocity-scale", type=float, default=1.0, help="e_v (Fig. 10)")
     ap.add_argument("--torque-scale", type=float, default=1.0, help="e_t (Fig. 10)")
     ap.add_argument("--series", action="store_true", help="per-sample tilts in the JSON")
-    ap.add_argument(
-        "--sim-params",
-        help="identify's sim_params.yaml: trunk mass, motor strength, delay, feet, IMU mount "
-        "(its mass and delay replace --trunk-mass and --latency-steps)",
-    )
+    cli.add_sim_params(ap, "its mass and delay replace --trunk-mass and --latency-steps")
     return ap
 
 
@@ -127,12 +123,9 @@ def _check(args: argparse.Namespace) -> tuple[list[Condition], list[str]]:
 
     check_engine(args.engine)
     if args.sim_params:
-        from doggo_sim.rig_data.sim_params import load_sim_params
+        from doggo_sim.rig_data.sim_params import load_overlay
 
-        try:
-            overlay = load_sim_params(args.sim_params)
-        except OSError as exc:
-            raise ValueError(f"--sim-params: {exc}") from None
+        overlay = load_overlay(args.sim_params)
         args.trunk_mass, args.latency_steps = overlay.trunk_mass_kg, overlay.latency_steps
     if "EG" in groups:
         from doggo_policy.policy_file import PolicyFileError, bundled_policy_path, load_policy

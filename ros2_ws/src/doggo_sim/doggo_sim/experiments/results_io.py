@@ -57,10 +57,17 @@ def write_json(
     ``identify`` overlay file), its trunk mass and the whole overlay go into ``"sim"``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = results_json(results, engine)
-    if sim_params:
-        from doggo_sim.rig_data.sim_params import load_sim_params
-
-        overlay = load_sim_params(sim_params).as_dict()
-        doc["sim"].update(trunk_mass_kg=overlay["trunk_mass_kg"],
-                          sim_params={"file": str(sim_params), **overlay})  # fmt: skip
+    doc["sim"] = with_overlay(doc["sim"], sim_params)
     path.write_text(json.dumps(doc, indent=1))
+
+
+def with_overlay(sim: dict[str, Any], sim_params: str | None) -> dict[str, Any]:
+    """A ``"sim"`` block with an ``identify`` overlay file's trunk mass and the whole overlay
+    (``sim_params``: the file and its values); as it was without one."""
+    if not sim_params:
+        return sim
+    from doggo_sim.rig_data.sim_params import load_overlay, overlay_record
+
+    overlay = load_overlay(sim_params)
+    return {**sim, "trunk_mass_kg": overlay.trunk_mass_kg,
+            "sim_params": overlay_record(sim_params, overlay)}  # fmt: skip

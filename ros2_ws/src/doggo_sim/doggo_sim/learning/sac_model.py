@@ -104,7 +104,8 @@ def policy_observation(obs: np.ndarray) -> np.ndarray:
 
 
 def make_env(cfg: TrainConfig, seed_offset: int = 0) -> DoggoBalanceEnv:
-    """The training env of a config (shaped reward, curriculum, randomisation), seeded."""
+    """The training env of a config (shaped reward, curriculum, randomisation, the plant of
+    ``env.sim_params``), seeded."""
     e = cfg.env
     env = DoggoBalanceEnv(
         e.training_disturbance_config(),
@@ -115,6 +116,7 @@ def make_env(cfg: TrainConfig, seed_offset: int = 0) -> DoggoBalanceEnv:
         curriculum=cfg.curriculum if e.curriculum else None,
         sim_config=e.sim_config(),
     )
+    e.apply_plant(env)
     env.reset(seed=cfg.seed + seed_offset)
     return env
 

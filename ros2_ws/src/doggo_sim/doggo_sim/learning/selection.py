@@ -16,7 +16,6 @@ from typing import Any
 
 from doggo_policy.metrics import RunningEta
 from doggo_sim.learning.env import DoggoBalanceEnv
-from doggo_sim.learning.env_config import EpisodeConfig
 from doggo_sim.learning.rollout import run_episode, torch_controller
 from doggo_sim.learning.train_config import TrainConfig
 
@@ -66,9 +65,10 @@ def controller_eta(
     env = DoggoBalanceEnv(
         cfg.env.disturbance_config(condition),
         noise=cfg.env.noise_config(ev.latency_steps if latency_steps is None else latency_steps),
-        episode=EpisodeConfig(seconds=ev.seconds if seconds is None else float(seconds)),
+        episode=cfg.env.episode_config(ev.seconds if seconds is None else float(seconds)),
         sim_config=cfg.env.sim_config(),
     )
+    cfg.env.apply_plant(env)
     tilts = RunningEta()
     falls = 0
     drift = 0.0

@@ -4,7 +4,7 @@ values, except that a config without ``demonstrations:`` has none.
 ``load_config(path, overrides)`` = these defaults <- the YAML file <- overrides, every key at
 every level checked (:class:`~doggo_sim.learning.typed_config.ConfigError` names a wrong one).
 The sections follow the YAML: ``env`` (the training condition, noise and reward shaping, flat as
-in the file), ``curriculum``, ``randomization``, ``sac``, ``eval``, ``demonstrations``.
+in the file, and the plant: ``env.sim_params``, an ``identify`` overlay), ``curriculum``, ``randomization``, ``sac``, ``eval``, ``demonstrations``.
 A file may start from another (``extends: PARENT.yaml``) and hold only what it changes.
 ``tests`` check that ``TrainConfig()`` equals the committed warm-start file but for its
 demonstrations, so the two cannot drift.  ``train`` without ``--config`` runs
@@ -25,6 +25,7 @@ from doggo_sim.learning import env_config
 from doggo_sim.learning.curriculum import CurriculumConfig
 from doggo_sim.learning.typed_config import ConfigError, as_dict, merged
 from doggo_sim.physics.world import SimConfig
+from doggo_sim.rig_data.sim_params import SimParams, apply_to_env, load_overlay
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 #: What ``train`` runs without ``--config``: SAC from scratch with the rig's randomisation.
@@ -62,6 +63,14 @@ class EnvSettings:
     ramp_episode_limit_deg: tuple[float, float] | None = None
     #: The physics engine of the training and evaluation envs (``physics.engine.ENGINES``).
     engine: str = "pybullet"
+    #: An ``identify`` overlay file (``doggo_sim.rig_data.sim_params``): the nominal plant of the
+    #: training and evaluation envs (trunk mass, motors, feet, IMU mount; its delay is the
+    #: training env's, evaluations keep ``eval.latency_steps``).  Needs randomisation off.
+    sim_params: str | None = None
+    #: The overlay's values, read from :attr:`sim_params` whenever the config is made (so
+    #: config.yaml and the policy file's training_config record them); without a file, given
+    #: values are the overlay.
+    sim_params_values: SimParams | None = None
 
     def sim_config(self) -> SimConfig:
         """The physics of the envs: the default world on :attr:`engine`."""
@@ -99,15 +108,36 @@ class EnvSettings:
             fall_penalty=self.fall_penalty,
         )
 
-    def noise_config(self, latency_steps: int = 0) -> env_config.NoiseConfig:
+    def noise_config(self, latency_steps: int | None = None) -> env_config.NoiseConfig:
+        """The noise and the delay (None: the overlay's, 0 without one)."""
+        if latency_steps is None:
+            v = self.sim_params_values
+            latency_steps = 0 if v is None else v.latency_steps
         return env_config.NoiseConfig(
             obs_noise=self.obs_noise, action_noise=self.action_noise, latency_steps=latency_steps
         )
 
-    def episode_config(self) -> env_config.EpisodeConfig:
-        return env_config.EpisodeConfig(seconds=self.episode_seconds, max_drift_m=self.max_drift_m)
+    def episode_config(self, seconds: float | None = None) -> env_config.EpisodeConfig:
+        """The training episode (``seconds``: an evaluation's length, without the drift limit),
+        with the overlay's trunk mass."""
+        v = self.sim_params_values
+        mass = None if v is None else v.trunk_mass_kg
+        if seconds is not None:
+            return env_config.EpisodeConfig(seconds=seconds, trunk_mass_kg=mass)
+        return env_config.EpisodeConfig(
+            seconds=self.episode_seconds, max_drift_m=self.max_drift_m, trunk_mass_kg=mass
+        )
+
+    def apply_plant(self, env: Any) -> None:
+        """The overlay's world physics and IMU mount into a built env (nothing without one)."""
+        if self.sim_params_values is not None:
+            apply_to_env(env, self.sim_params_values)
 
     def __post_init__(self) -> None:
+        if self.sim_params is not None:
+            path = str(Path(self.sim_params).resolve())
+            object.__setattr__(self, "sim_params", path)  # frozen: set once, when made
+            object.__setattr__(self, "sim_params_values", load_overlay(path, "sim_params"))
         self.sim_config()
         self.disturbance_config()
         self.reward_config()
@@ -263,6 +293,13 @@ class TrainConfig:
     sac: SacSettings = field(default_factory=SacSettings)
     eval: EvalSettings = field(default_factory=EvalSettings)
     demonstrations: DemonstrationSettings = field(default_factory=DemonstrationSettings)
+
+    def __post_init__(self) -> None:
+        if self.env.sim_params_values is not None and self.randomization.enabled:
+            raise ValueError(
+                "env.sim_params is the plant of an env without domain randomisation: set "
+                "randomization.enabled false (docs/training.md)"
+            )
 
     def with_overrides(self, overrides: dict[str, Any]) -> TrainConfig:
         """A copy with the (nested, checked) settings of ``overrides``."""

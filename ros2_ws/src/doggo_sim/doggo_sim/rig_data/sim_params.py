@@ -1,7 +1,9 @@
 """The sim's physical parameters a recording can identify, and their overlay file.
 
-``sim_params.yaml`` (written by ``identify``, read by ``replay --sim-params`` and ``evaluate
---sim-params``) holds any of the fields of :class:`SimParams`, SI units::
+``sim_params.yaml`` (written by ``identify``; read by ``replay``, ``evaluate``, ``report`` and
+``emulated_rig`` with ``--sim-params``, by ``train`` as ``env.sim_params`` and by ``sim_node`` as
+its ``sim_params`` parameter, all through :func:`load_overlay`) holds any of the fields of
+:class:`SimParams`, SI units::
 
     trunk_mass_kg: 4.5
     motor_strength: 0.9
@@ -55,7 +57,10 @@ class SimParams:
     def with_values(self, **values: float) -> SimParams:
         """A copy with some fields set (``latency_steps`` rounded to an integer)."""
         if "latency_steps" in values:
-            values["latency_steps"] = int(round(values["latency_steps"]))
+            steps = values["latency_steps"]
+            if not (isinstance(steps, int | float) and math.isfinite(steps)):
+                raise ValueError(f"latency_steps must be a finite number, got {steps!r}")
+            values["latency_steps"] = int(round(steps))
         return replace(self, **values)  # type: ignore[arg-type]  # latency_steps: int above
 
     def as_dict(self) -> dict[str, Any]:
@@ -76,6 +81,25 @@ def load_sim_params(path: Path | str) -> SimParams:
     if unknown:
         raise ValueError(f"{path}: unknown parameters {unknown}; known: {list(FIELD_NAMES)}")
     return SimParams().with_values(**data)
+
+
+def load_overlay(path: Path | str, what: str = "--sim-params") -> SimParams:
+    """:func:`load_sim_params` for a tool's flag or a node's parameter ``what``: any problem
+    with the file (missing, not YAML, an unknown key, a bad value) is one ValueError line,
+    ``"<what>: <reason>"``."""
+    import yaml
+
+    try:
+        return load_sim_params(path)
+    except (OSError, yaml.YAMLError, TypeError, ValueError) as exc:
+        reason = " ".join(str(exc).split())
+        where = "" if str(path) in reason else f"{path}: "
+        raise ValueError(f"{what}: {where}{reason}") from None
+
+
+def overlay_record(path: Path | str, params: SimParams) -> dict[str, Any]:
+    """The overlay as the tools' JSON shows it (their ``"sim"`` block's ``sim_params``)."""
+    return {"file": str(path), **params.as_dict()}
 
 
 def save_sim_params(params: SimParams, path: Path | str, comment: str = "") -> Path:
@@ -100,8 +124,17 @@ def apply_to_env(env: Any, params: SimParams) -> None:
 
     if env.randomization.enabled:
         raise ValueError("a sim_params overlay applies to an env without randomisation")
-    env.world.set_motor_strength(params.motor_strength)
-    env.world.set_foot_stiffness_scale(params.foot_stiffness_scale)
-    env.world.set_friction(params.foot_friction)
-    env.world.set_joint_friction(params.joint_friction_nm)
+    apply_to_world(env.world, params, trunk_mass=False)
     env._mount = from_rpy(params.imu_mount_roll_rad, params.imu_mount_pitch_rad, 0.0)
+
+
+def apply_to_world(world: Any, params: SimParams, trunk_mass: bool = True) -> None:
+    """Put the world-side physics of ``params`` into a world of either engine (``DoggoWorld``,
+    ``MujocoWorld``): motor strength, foot stiffness, foot and joint friction and, with
+    ``trunk_mass``, the trunk mass; each stays over the world's resets."""
+    if trunk_mass:
+        world.set_trunk_mass(params.trunk_mass_kg)
+    world.set_motor_strength(params.motor_strength)
+    world.set_foot_stiffness_scale(params.foot_stiffness_scale)
+    world.set_friction(params.foot_friction)
+    world.set_joint_friction(params.joint_friction_nm)

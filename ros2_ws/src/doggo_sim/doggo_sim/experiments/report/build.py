@@ -34,7 +34,7 @@ from doggo_sim.experiments.report.tables import (
     table5,
 )
 from doggo_sim.experiments.report.verdicts import verdicts
-from doggo_sim.experiments.results_io import results_json, sim_description
+from doggo_sim.experiments.results_io import results_json, sim_description, with_overlay
 from doggo_sim.experiments.runner import RunResult, RunSpec, add_eta_cg, run_specs
 
 #: The tables (each as .csv, .json, .md) and figures a report folder holds.
@@ -144,11 +144,17 @@ def build(
     rig_table4: list[dict[str, Any]] | None = None,
     latency_steps: int = 0,
     engine: str = "pybullet",
+    sim_params: str | None = None,
 ) -> dict[str, Any]:
-    """Run every experiment and write the report folder; returns the report.json document."""
+    """Run every experiment and write the report folder; returns the report.json document.
+    ``sim_params``: an ``identify`` overlay file, every run's plant (:func:`.plan.plan`)."""
     out.mkdir(parents=True, exist_ok=True)
+    if sim_params:
+        from doggo_sim.rig_data.sim_params import load_overlay
+
+        latency_steps = load_overlay(sim_params).latency_steps
     t0 = time.perf_counter()
-    exps = plan(seconds, seed, policy, quick, ref19_model, latency_steps, engine)
+    exps = plan(seconds, seed, policy, quick, ref19_model, latency_steps, engine, sim_params)
     by, flat, results = run_all(exps, workers, progress, ray_address)
     wall = time.perf_counter() - t0
     md_parts, data = write_tables(out, exps, by, rig_table4)
@@ -158,10 +164,14 @@ def build(
     settings |= {"workers": workers, "ray_address": ray_address, "runs": len(flat)}
     if engine != "pybullet":  # the default's settings stay as they were before --engine
         settings["engine"] = engine
-    doc = {"settings": {**settings, "wall_s": wall}, "sim": sim_description(engine), **data}
+    if sim_params:  # as engine: no new key without an overlay
+        settings["sim_params"] = sim_params
+    sim = with_overlay(sim_description(engine), sim_params)
+    doc = {"settings": {**settings, "wall_s": wall}, "sim": sim, **data}
     (out / "report.json").write_text(json.dumps(doc, indent=1, default=clean))
-    runs = {"specs": [asdict(s) for s in flat]}
+    runs: dict[str, Any] = {"specs": [asdict(s) for s in flat]}
     runs |= results_json([replace(r, series=None) for r in results], engine)
+    runs["sim"] = sim
     (out / "runs.json").write_text(json.dumps(runs, indent=1))
     write_summary(out, doc, md_parts)
     return doc
@@ -186,6 +196,7 @@ def parser() -> argparse.ArgumentParser:
     cli.add_workers(ap)
     cli.add_latency(ap)
     cli.add_engine(ap)
+    cli.add_sim_params(ap, "every run's plant (its delay replaces --latency-steps)")
     ap.add_argument("--ref19-model", help="REF19 model file (default: trained once, cached)")
     ap.add_argument(
         "--rig-table4", type=Path, help="rig_table4's JSON: Table 4 on the emulated rig as well"
@@ -209,14 +220,17 @@ def main(argv: list[str] | None = None) -> int:
         if args.latency_steps > MAX_LATENCY_STEPS:
             raise ValueError(f"--latency-steps must be in [0, {MAX_LATENCY_STEPS}]")
         from doggo_sim.physics.engine import check_engine
+        from doggo_sim.rig_data.sim_params import load_overlay
 
         check_engine(args.engine)
+        if args.sim_params:
+            load_overlay(args.sim_params)
     except ValueError as exc:
         print(f"report: error: {exc}", file=sys.stderr)
         return 2
     doc = build(args.out_dir, seconds, policy, args.quick, args.seed, args.workers,
                 args.ray_address, not args.no_progress, args.ref19_model, rig,
-                args.latency_steps, args.engine)  # fmt: skip
+                args.latency_steps, args.engine, args.sim_params)  # fmt: skip
     print((args.out_dir / "summary.md").read_text().split("## Group means")[0])
     s = doc["settings"]
     print(f"report written to {args.out_dir} ({s['runs']} runs, {s['wall_s']:.0f} s)")

@@ -71,11 +71,23 @@ def plan(
     ref19_model: str | None = None,
     latency_steps: int = 0,
     engine: str = "pybullet",
+    sim_params: str | None = None,
 ) -> dict[str, list[RunSpec]]:
     """Every run of the report, by experiment (every controller sees its observations
-    ``latency_steps`` control periods late; LEVEL uses the gains tuned for that delay)."""
+    ``latency_steps`` control periods late; LEVEL uses the gains tuned for that delay).
+
+    ``sim_params`` (an ``identify`` overlay file) is every run's plant: its trunk mass (Fig.
+    10's mass variants replace it), motor strength, feet, IMU mount and delay (which replaces
+    ``latency_steps``)."""
     conds = list(QUICK_CONDITIONS) if quick else list(PAPER_CONDITIONS)
     robust_conds = QUICK_ROBUST_CONDITIONS if quick else [(100.0, e) for e in PAPER_EPSILONS]
+    plant: dict[str, Any] = {"latency_steps": latency_steps}
+    if sim_params is not None:
+        from doggo_sim.rig_data.sim_params import load_overlay
+
+        overlay = load_overlay(sim_params)
+        plant = {"latency_steps": overlay.latency_steps, "sim_params": sim_params,
+                 "trunk_mass_kg": overlay.trunk_mass_kg}  # fmt: skip
 
     def spec(d: float, e: float, g: str, secs: float, **kw: Any) -> RunSpec:
         return RunSpec(
@@ -86,9 +98,8 @@ def plan(
             secs,
             policy=policy if g == "EG" else None,
             ref19_model=ref19_model if g == "REF19" else None,
-            latency_steps=latency_steps,
             engine=engine,
-            **kw,
+            **(plant | kw),
         )
 
     return {

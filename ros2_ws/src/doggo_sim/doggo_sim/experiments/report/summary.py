@@ -25,6 +25,7 @@ def write_summary(out: Path, doc: dict[str, Any], md_parts: list[str]) -> None:
         f" seed {s['seed']}{', QUICK subset' if s['quick'] else ''}; EG policy `{s['policy']}`;"
         f" REF19 model `{s['ref19_model']}`; {s['wall_s']:.0f} s wall"
         + (f" on Ray `{s['ray_address']}`" if s["ray_address"] else "")
+        + (f"; plant: the overlay `{s['sim_params']}`" if s.get("sim_params") else "")
         + ".",
         "",
         "## Verdict",
