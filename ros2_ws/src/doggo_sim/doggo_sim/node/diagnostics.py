@@ -64,7 +64,10 @@ class SimDiagnostics:
             level, message = ros_util.OK, f"running ({summary['mode']})"
         values: dict[str, object] = {}
         for k, v in summary.items():
-            values[k] = f"{v:.4g}" if isinstance(v, float) else v
+            if isinstance(v, dict):  # the sim_params overlay: one key a value
+                values.update({f"{k}.{name}": x for name, x in v.items()})
+            else:
+                values[k] = f"{v:.4g}" if isinstance(v, float) else v
         values["tilt_robot_deg"] = f"{math.degrees(tilts_rad[0]):.3f}"
         values["tilt_bench_deg"] = f"{math.degrees(tilts_rad[1]):.3f}"
         values.update(settings)

@@ -121,6 +121,11 @@ class SimNodeConfig:
         "physics engine: " + ", ".join(ENGINES),
         check=np_.one_of(*ENGINES),
     )
+    sim_params: str = param(
+        "",
+        "identify's sim_params.yaml: the plant's trunk mass, motors, feet, IMU mount and "
+        "delay (empty: the sim's own model)",
+    )
     executor: str = np_.executor_param()
 
 

@@ -63,7 +63,10 @@ exits 0; SIGINT / SIGTERM stop it at any time (exit 0).  ``summary_json`` writes
 counters and the in-sim tilt means (ground-truth tilts, as ``evaluate`` computes them).
 ``executor`` (read-only): ``events`` (default, rclpy's C++ EventsExecutor) or ``single``.
 ``engine`` (read-only): the physics engine, ``pybullet`` (default) or ``mujoco``; an unknown
-name stops the node at start (exit 2).
+name stops the node at start (exit 2).  ``sim_params`` (read-only): an ``identify`` overlay file
+(``doggo_sim.rig_data.sim_params``), the plant of ``evaluate --sim-params`` (trunk mass, motor
+strength, feet, frictions, IMU mount, delay); the summary JSON and /diagnostics show its file
+and values; a bad file stops the node at start in one line (exit 2).
 
 The pieces, one job each: :mod:`~doggo_sim.node.parameters` (the parameters, their defaults and
 checks), :mod:`~doggo_sim.node.scheduling` (start-up, lockstep / real-time periods, the run's
@@ -103,8 +106,9 @@ from doggo_sim.node.diagnostics import SimDiagnostics
 from doggo_sim.node.messages import SensorMessages
 from doggo_sim.node.parameters import SimNodeConfig, bench_change
 from doggo_sim.node.scheduling import SimLoop, peers_ready
-from doggo_sim.node.stepping import EpisodeStepper, build_env
+from doggo_sim.node.stepping import EpisodeStepper, build_env, node_overlay
 from doggo_sim.node.summary import RunCounters, run_summary
+from doggo_sim.rig_data.sim_params import overlay_record
 
 NODE_NAME = "sim_node"
 
@@ -131,10 +135,12 @@ class SimNode(Node):
         super().__init__(NODE_NAME)
         #: The parameters now (replaced on a change); ValueError names a bad start value.
         self.cfg = np_.declare(self, SimNodeConfig)
+        overlay = node_overlay(self.cfg)  # ValueError: a bad sim_params file
+        self.overlay = None if overlay is None else overlay_record(self.cfg.sim_params, overlay)
         self.counters = RunCounters()
         self.stop_requested = False
         log = self.get_logger()
-        self.stepper = EpisodeStepper(build_env(self.cfg), self.counters, self, log)
+        self.stepper = EpisodeStepper(build_env(self.cfg, overlay), self.counters, self, log)
         self.stepper.set_duration(self.cfg.duration_s)
         self.messages = SensorMessages(self.stepper.dt)
         self.inbox = CommandInbox(self.counters, log)
@@ -269,7 +275,8 @@ class SimNode(Node):
 
     def stats(self) -> dict[str, object]:
         """Counters and figures of the run so far (also the summary JSON)."""
-        return run_summary(self.counters, self.cfg.lockstep, self.env.profile_cfg, self.cfg.seed)
+        c = self.cfg
+        return run_summary(self.counters, c.lockstep, self.env.profile_cfg, c.seed, self.overlay)
 
     def publish_diagnostics(self) -> None:
         """One /diagnostics status now."""

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from rclpy.impl.rcutils_logger import RcutilsLogger
@@ -17,14 +17,26 @@ from doggo_sim.experiments.runner import spec_env
 from doggo_sim.learning.env import DoggoBalanceEnv
 from doggo_sim.node.parameters import EVALUATE_DEFAULTS, SimNodeConfig
 from doggo_sim.node.summary import RunCounters
+from doggo_sim.rig_data.sim_params import SimParams, load_overlay
 
 #: Episode length used when ``episode_seconds`` is 0 (no truncation) [s].
 NO_TRUNCATION_S = 1e7
 
 
-def build_env(cfg: SimNodeConfig) -> DoggoBalanceEnv:
-    """The env exactly as ``runner.run_one`` builds it for the EG group."""
+def node_overlay(cfg: SimNodeConfig) -> SimParams | None:
+    """The ``sim_params`` overlay (None where the parameter is empty); ValueError in one line
+    names a bad file."""
+    return load_overlay(cfg.sim_params, "sim_params") if cfg.sim_params else None
+
+
+def build_env(cfg: SimNodeConfig, overlay: SimParams | None = None) -> DoggoBalanceEnv:
+    """The env exactly as ``runner.run_one`` builds it for the EG group (``evaluate
+    --sim-params`` with the ``sim_params`` file and its ``overlay``)."""
     seconds = cfg.episode_seconds if cfg.episode_seconds > 0 else NO_TRUNCATION_S
+    plant: dict[str, Any] = {}
+    if overlay is not None:
+        plant = {"sim_params": cfg.sim_params, "trunk_mass_kg": overlay.trunk_mass_kg,
+                 "latency_steps": overlay.latency_steps}  # fmt: skip
     spec = replace(
         EVALUATE_DEFAULTS,
         delta_deg_s=cfg.delta_deg_s,
@@ -36,6 +48,7 @@ def build_env(cfg: SimNodeConfig) -> DoggoBalanceEnv:
         amplitude_m=cfg.amplitude_m,
         noise_m=cfg.noise_m,
         engine=cfg.engine,
+        **plant,
     )
     return spec_env(spec)
 

@@ -68,9 +68,14 @@ def _percentiles(values: deque[float]) -> dict[str, float]:
 
 
 def run_summary(
-    c: RunCounters, lockstep: bool, profile: ProfileConfig, seed: int
+    c: RunCounters,
+    lockstep: bool,
+    profile: ProfileConfig,
+    seed: int,
+    sim_params: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Counters and figures of the run so far (the summary JSON's schema)."""
+    """Counters and figures of the run so far (the summary JSON's schema); ``sim_params``:
+    the overlay's file and values (``sim_params.overlay_record``), None without one."""
     wall = (c.wall_end or time.monotonic()) - c.wall_start if c.started else 0.0
     n = max(1, c.steps)
     lat = _percentiles(c.latencies_ms)
@@ -102,6 +107,7 @@ def run_summary(
         "amplitude_m": profile.amplitude_m,
         "noise_m": profile.noise_m,
         "seed": seed,
+        "sim_params": sim_params,
     }
 
 
