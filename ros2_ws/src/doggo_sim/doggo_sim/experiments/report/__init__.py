@@ -3,6 +3,7 @@
     ros2 run doggo_sim report --out-dir reports/latest [--duration-s 30]
         [--policy PATH] [--quick] [--seed N] [--latency-steps K] [--workers N]
         [--ray-address ADDR] [--no-progress] [--ref19-model PATH] [--rig-table4 FILE]
+        [--engine mujoco] [--sim-params FILE]
 
 (``scripts/ros2run doggo_sim report`` without a ROS install.)  One batch of evaluation runs
 (:func:`doggo_sim.experiments.runner.run_specs`: every local core by default, or Ray), then:
@@ -29,6 +30,9 @@
 Each table is written as ``.csv``, ``.json`` and ``.md``; under each table that compares
 controllers, a line names the best one by that table's numbers.  The paper's Table 4/5 numbers
 are from its real robot; ours are simulated and are put beside them only for scale.
+``--sim-params FILE`` (``identify``'s overlay) is every run's plant: its trunk mass (Fig. 10's
+mass variants keep theirs), motor strength, feet, frictions, IMU mount and delay (replacing
+``--latency-steps``); ``report.json`` / ``runs.json``'s ``"sim"`` block holds the file and values.
 ``--quick``: 2 conditions of Tables 1-3, one robustness condition, 5 s runs unless
 ``--duration-s`` is given (for tests and smoke runs).
 
