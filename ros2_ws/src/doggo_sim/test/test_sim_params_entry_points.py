@@ -120,6 +120,32 @@ def test_train_config_records_the_overlay_and_refuses_randomisation(overlay, tmp
         load_config(None, {"env": {"sim_params": str(tmp_path / "gone.yaml")}})
 
 
+def test_a_train_run_records_the_overlay_in_config_and_policy(overlay, tmp_path):
+    """A 60-step run of ``train`` on the overlay: config.yaml and the exported file's
+    training_config hold its file and values."""
+    from doggo_policy.policy_file import load_policy
+    from doggo_sim.learning.train import main as train
+    from doggo_sim.learning.train_config import CONFIG_DIR
+
+    cfg = {
+        "extends": str(CONFIG_DIR / "scratch_rig.yaml"),
+        "total_steps": 60,
+        "env": {"sim_params": str(overlay), "episode_seconds": 1.0},
+        "randomization": {"enabled": False},
+        "sac": {"learning_starts": 20, "buffer_size": 1000},
+        "eval": {"every_steps": 60, "episodes": 1, "seconds": 0.5, "selection_conditions": []},
+    }
+    path = tmp_path / "overlay.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    run = tmp_path / "run"
+    assert train(["--config", str(path), "--run-dir", str(run), "--no-progress"]) == 0
+    written = yaml.safe_load((run / "config.yaml").read_text())["env"]
+    recorded = load_policy(run / "policy.pt").metadata["training_config"]["env"]
+    for env in (written, recorded):
+        assert env["sim_params"] == str(overlay.resolve())
+        assert env["sim_params_values"] == OVERLAY.as_dict()
+
+
 @pytest.fixture(scope="module")
 def policy_files(tmp_path_factory):
     from doggo_policy.policy_file import DeterministicActor, save_policy
