@@ -50,6 +50,11 @@ def _bad_inputs(tmp: Path) -> dict[str, list[str]]:
             "--config",
             str(tmp / "train_randomised.yaml"),
         ],
+        "train: --sim-params not YAML": ["train", "--sim-params", broken],
+        "replay: sim params not YAML": ["replay", str(tmp), "--sim-params", broken],
+        "identify: sim params not YAML": ["identify", str(tmp), "--sim-params", broken],
+        "acceptance: unknown engine": ["acceptance", "--engine", "bullet"],
+        "acceptance: a screened seed": ["acceptance", "--seeds", "0"],
     }
 
 
@@ -74,6 +79,11 @@ def _bad_inputs(tmp: Path) -> dict[str, list[str]]:
         "emulated_rig: sim params not YAML",
         "train: bad env.sim_params",
         "train: env.sim_params with randomisation",
+        "train: --sim-params not YAML",
+        "replay: sim params not YAML",
+        "identify: sim params not YAML",
+        "acceptance: unknown engine",
+        "acceptance: a screened seed",
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, case: str) -> None:

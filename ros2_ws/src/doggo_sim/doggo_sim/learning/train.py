@@ -154,6 +154,7 @@ def _parser() -> argparse.ArgumentParser:
         type=Path,
         help="a run directory whose last checkpoint this run continues under --config",
     )
+    cli.add_sim_params(ap, "the plant trained on (needs randomization.enabled: false)")
     cli.add_progress(ap)
     return ap
 
@@ -168,6 +169,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         overrides["eval"] = {"every_steps": args.eval_every}
     if args.randomize:
         overrides["randomization"] = {"enabled": True}
+    if args.sim_params:
+        overrides.setdefault("env", {})["sim_params"] = args.sim_params
     if args.learning_starts is not None:
         overrides["sac"] = {"learning_starts": args.learning_starts}
     return overrides

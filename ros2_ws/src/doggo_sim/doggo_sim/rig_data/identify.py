@@ -31,7 +31,7 @@ from doggo_sim import cli
 from doggo_sim.rig_data.bag_reader import BagData, BagError, read_bag
 from doggo_sim.rig_data.gap import Recorded, gap_cost, replay_gap
 from doggo_sim.rig_data.replay import simulate
-from doggo_sim.rig_data.sim_params import SimParams, load_sim_params, save_sim_params
+from doggo_sim.rig_data.sim_params import SimParams, load_overlay, save_sim_params
 from doggo_sim.rig_data.sim_run import Controller, policy_controller
 
 #: Physical bounds of each fitted parameter (SI): the randomisation ranges of the training
@@ -222,14 +222,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     """The identification document of the flags (BagError / ValueError on bad input)."""
     names = tuple(n.strip() for n in args.fit.split(",") if n.strip())
     controller = policy_controller(args.policy)
+    base = SimParams() if args.sim_params is None else load_overlay(args.sim_params)
     fit_bags = [read_bag(p) for p in args.bags]
     held = [read_bag(p) for p in args.held_out]
-    base = SimParams()
-    if args.sim_params is not None:
-        try:
-            base = load_sim_params(args.sim_params)
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"--sim-params: {exc}") from None
     doc = identify(fit_bags, names, controller, base=base, restarts=args.restarts,
                    max_evals=args.max_evals, seed=args.seed, skip_s=args.skip_s,
                    delays=args.delays)  # fmt: skip

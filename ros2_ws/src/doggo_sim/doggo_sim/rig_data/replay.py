@@ -32,7 +32,7 @@ from doggo_sim.rig_data.recorded_profile import (
     RecordedProfile,
     strokes_from_orientation,
 )
-from doggo_sim.rig_data.sim_params import SimParams, load_sim_params
+from doggo_sim.rig_data.sim_params import SimParams, load_overlay
 from doggo_sim.rig_data.sim_run import Controller, policy_controller, run_sim
 
 DEFAULT_SKIP_S = 1.0
@@ -103,7 +103,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def params_of(args: argparse.Namespace) -> SimParams:
     """The overlay file's parameters, with ``--latency-steps`` on top where given."""
-    params = load_sim_params(args.sim_params) if args.sim_params else SimParams()
+    params = load_overlay(args.sim_params) if args.sim_params else SimParams()
     if args.latency_steps is not None:
         params = params.with_values(latency_steps=args.latency_steps)
     return params
