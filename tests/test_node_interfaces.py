@@ -57,6 +57,8 @@ def readme_section(package: str) -> str:
 @pytest.mark.parametrize("package", PACKAGES)
 def test_readme_interface_is_the_declared_one(package: str) -> None:
     expected = "\n".join(node_params.interface_markdown(i) for i in interfaces(package)).strip()
+    root = str(SRC.parents[1])
+    assert root not in expected, f"a default names this checkout ({root}): not on another machine"
     assert readme_section(package) == expected, (
         f"{package}/README.md's Interface differs from the nodes' INTERFACE; it should read:\n"
         f"{expected}"

@@ -27,7 +27,7 @@ estimate) and /diagnostics carries it as ``waiting_for``.  ``/balance/running``
 
 Parameters (:class:`BalanceParams`; typed: a value of another type is refused, except an
 integer for a float).  Read-only, fixed at start (a
-``ros2 param set`` is refused): ``policy`` (file, default the bundled one), ``rate_hz``,
+``ros2 param set`` is refused): ``policy`` (file; '' or unset: the bundled one), ``rate_hz``,
 ``lockstep``, ``hold_pose`` (publish the nominal pose while the policy still runs and is
 checked: the held-joints run of a CG measurement), ``diagnostics_period_s``, ``executor``
 (``events``, the default: rclpy's C++ EventsExecutor; ``single``: SingleThreadedExecutor).  Applied on set, validated (a bad value is
@@ -69,7 +69,7 @@ def _tilt_limit(value: float) -> str | None:
 class BalanceParams:
     """The node's ROS parameters (:mod:`doggo_policy.node_params`)."""
 
-    policy: str = param(str(policy_file.bundled_policy_path()), "TorchScript file")
+    policy: str = param("", "TorchScript file ('': the bundled one)")
     rate_hz: float = param(
         contract.CONTROL_RATE_HZ, "timer-mode rate", unit="Hz", check=node_params.positive
     )
@@ -134,7 +134,7 @@ class BalanceNode(Node):
         self._apply_parameters()
 
         torch.set_num_threads(1)  # a small MLP: one thread is faster and has less jitter
-        self.policy = policy_file.load_policy(start.policy)
+        self.policy = policy_file.load_policy(start.policy or policy_file.bundled_policy_path())
         if self.rate_hz != contract.CONTROL_RATE_HZ:
             self.get_logger().warning(
                 f"rate_hz {self.rate_hz} differs from the trained {contract.CONTROL_RATE_HZ} Hz"
