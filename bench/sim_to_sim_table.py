@@ -7,7 +7,9 @@
     . scripts/env.sh && python bench/sim_to_sim_table.py DIR
 
 Prints markdown: per delay, each condition's eta_PF [%] of EG and LEVEL on each engine, the
-MuJoCo - PyBullet gaps, falls; then the worst gaps and EG's wins over LEVEL per engine.
+MuJoCo - PyBullet gaps, falls; then the worst gaps and EG's wins over LEVEL per engine.  The
+table is :mod:`doggo_sim.experiments.report.sim_to_sim`'s, the one ``report --compare-engine``
+writes.
 """
 
 from __future__ import annotations
@@ -16,54 +18,25 @@ import argparse
 import json
 from pathlib import Path
 
+from doggo_sim.experiments.report.sim_to_sim import Keyed, compare, keyed, markdown
 
-def load(folder: Path, engine: str, latency: int) -> dict[tuple[str, str], dict]:
+ENGINES = ("pybullet", "mujoco")
+
+
+def load(folder: Path, engine: str, latency: int) -> Keyed:
     """(condition label, group) -> result row of one engine at one delay."""
-    rows = {}
+    rows = []
     for part in ("paper", "real"):
         doc = json.loads((folder / f"{engine}_{part}_lat{latency}.json").read_text())
-        for r in doc["results"]:
-            label = r.get("condition") or f"{r['delta_deg_s']:g}/{r['epsilon_deg']:g}"
-            rows[(label, r["group"])] = r
-    return rows
-
-
-def _eta(r: dict) -> str:
-    return f"{r['eta_pf']:.1f}" + (" (fell)" if r["fell"] else "")
+        rows += doc["results"]
+    return keyed(rows)
 
 
 def table(folder: Path, latency: int) -> list[str]:
     """The markdown lines of one delay."""
-    pb, mj = load(folder, "pybullet", latency), load(folder, "mujoco", latency)
-    labels = list(dict.fromkeys(k[0] for k in pb))
-    out = [
-        f"### Delay {latency} control periods",
-        "",
-        "| condition | EG PyBullet | EG MuJoCo | gap (pp) | LEVEL PyBullet | LEVEL MuJoCo | gap (pp) |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    gaps = {"EG": [], "LEVEL": []}
-    wins = {"pybullet": 0, "mujoco": 0}
-    for c in labels:
-        cells = []
-        for g in ("EG", "LEVEL"):
-            a, b = pb[(c, g)], mj[(c, g)]
-            gaps[g].append(b["eta_pf"] - a["eta_pf"])
-            cells += [_eta(a), _eta(b), f"{gaps[g][-1]:+.1f}"]
-        for name, rows in (("pybullet", pb), ("mujoco", mj)):
-            wins[name] += rows[(c, "EG")]["eta_pf"] > rows[(c, "LEVEL")]["eta_pf"]
-        out.append(f"| {c} | " + " | ".join(cells) + " |")
-    falls = sum(r["fell"] for rows in (pb, mj) for r in rows.values())
-    out += [
-        "",
-        f"Worst |gap|: EG {max(map(abs, gaps['EG'])):.1f} pp, LEVEL "
-        f"{max(map(abs, gaps['LEVEL'])):.1f} pp; mean gap EG "
-        f"{sum(gaps['EG']) / len(labels):+.1f} pp; falls {falls}; EG beats LEVEL at "
-        f"{wins['pybullet']}/{len(labels)} conditions on PyBullet, {wins['mujoco']}/{len(labels)} "
-        "on MuJoCo.",
-        "",
-    ]
-    return out
+    pb, mj = (load(folder, e, latency) for e in ENGINES)
+    rows, summary = compare(pb, mj, ENGINES)
+    return [f"### Delay {latency} control periods", "", *markdown(rows, summary), ""]
 
 
 def main() -> None:

@@ -6,28 +6,13 @@ import json
 import math
 
 import pytest
-import torch
 
-from doggo_policy.policy_file import DeterministicActor, save_policy
-from doggo_sim.experiments import posture_q as ref19
 from doggo_sim.experiments import report
 from doggo_sim.experiments.evaluate import GROUPS, RunSpec, add_eta_cg, main, run_specs
 
 
-@pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    """A seeded random EG policy file and a small REF19 model (no bundled files needed)."""
-    d = tmp_path_factory.mktemp("files")
-    torch.manual_seed(0)
-    policy = d / "policy.pt"
-    save_policy(DeterministicActor(hidden=(16, 16)), policy, {"test": True})
-    model = d / "ref19.npz"
-    ref19.train(ref19.Ref19Config(episodes=1, episode_seconds=1.0, mlp_epochs=300)).save(model)
-    return str(policy), str(model)
-
-
-def test_every_group_runs_and_gives_finite_numbers(files):
-    policy, model = files
+def test_every_group_runs_and_gives_finite_numbers(report_files):
+    policy, model = report_files
     specs = [
         RunSpec(100.0, 90.0, g, 0, 2.0, policy=policy, ref19_model=model, record_series=True)
         for g in GROUPS
@@ -49,8 +34,8 @@ def test_every_group_runs_and_gives_finite_numbers(files):
     assert results[GROUPS.index("REF19")].mean_tilt_deg != pytest.approx(cg, rel=1e-3)
 
 
-def test_evaluate_cli_ramp_flags(files, tmp_path, capsys):
-    policy, model = files
+def test_evaluate_cli_ramp_flags(report_files, tmp_path, capsys):
+    policy, model = report_files
     out = tmp_path / "r.json"
     argv = ["--groups", "CG,LEVEL", "--duration-s", "1", "--workers", "1", "--no-progress"]
     argv += ["--disturbance", "ramp", "--ramp-rate", "5", "--json", str(out), "--series"]
@@ -62,7 +47,7 @@ def test_evaluate_cli_ramp_flags(files, tmp_path, capsys):
     assert main(["--groups", "NOPE"]) == 2
 
 
-def test_evaluate_cli_latency_steps(files, tmp_path):
+def test_evaluate_cli_latency_steps(report_files, tmp_path):
     """--latency-steps delays what the controller sees: the same controller does worse."""
     out = tmp_path / "lat.json"
     base = ["--groups", "LEVEL", "--duration-s", "3", "--workers", "1", "--no-progress"]
@@ -74,8 +59,8 @@ def test_evaluate_cli_latency_steps(files, tmp_path):
     assert main([*base, "--latency-steps", "8"]) == 2
 
 
-def test_report_contains_every_table_and_figure(files, tmp_path):
-    policy, model = files
+def test_report_contains_every_table_and_figure(report_files, tmp_path):
+    policy, model = report_files
     out = tmp_path / "rep"
     argv = ["--out-dir", str(out), "--duration-s", "1", "--quick", "--policy", policy]
     argv += ["--ref19-model", model, "--workers", "1", "--no-progress"]
@@ -101,6 +86,13 @@ def test_report_contains_every_table_and_figure(files, tmp_path):
     for name in tables:
         assert "\nbest" in (out / f"{name}.md").read_text(), name
     assert summary.count("\nbest") == 7
+    # Without --compare-engine: no sim-to-sim runs, table or keys.
+    assert not list(out.glob(f"{report.SIM_TO_SIM_FILE}.*"))
+    assert "sim_to_sim" not in doc and "compare_sim" not in doc
+    assert "compare_engine" not in doc["settings"]
+    assert {s["engine"] for s in json.loads((out / "runs.json").read_text())["specs"]} == {
+        "pybullet"
+    }
     ramps = json.loads((out / "boundary.json").read_text())
     assert "bench_tilt_at_robot_2deg" in ramps["columns"]
     assert report.main([*argv, "--latency-steps", "8"]) == 2
@@ -170,9 +162,9 @@ def test_rig_table4_takes_named_conditions_only():
         named_conditions("real10,100:90")
 
 
-def test_local_and_ray_runs_agree(files):
+def test_local_and_ray_runs_agree(report_files):
     pytest.importorskip("ray")
-    policy, model = files
+    policy, model = report_files
     specs = [
         RunSpec(100.0, 90.0, "LEVEL", 3, 1.0),
         RunSpec(50.0, 45.0, "REF19", 4, 1.0, ref19_model=model),

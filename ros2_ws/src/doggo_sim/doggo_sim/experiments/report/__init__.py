@@ -3,7 +3,7 @@
     ros2 run doggo_sim report --out-dir reports/latest [--duration-s 30]
         [--policy PATH] [--quick] [--seed N] [--latency-steps K] [--workers N]
         [--ray-address ADDR] [--no-progress] [--ref19-model PATH] [--rig-table4 FILE]
-        [--engine mujoco] [--sim-params FILE]
+        [--engine mujoco] [--compare-engine ENGINE] [--sim-params FILE]
 
 (``scripts/ros2run doggo_sim report`` without a ROS install.)  One batch of evaluation runs
 (:func:`doggo_sim.experiments.runner.run_specs`: every local core by default, or Ray), then:
@@ -24,6 +24,12 @@
   (bins from 0 to 0.5, 1, 1.5 deg and up): how the controllers behave below 1.5 deg;
 * figures (PNG): ``fig6_timeseries``, ``fig7_tilt_vs_bench``, ``fig8_9_eta_distributions``,
   ``fig10_robustness``, ``fig11_12_ramp``, ``fig19_random``, ``small_tilts``;
+* with ``--compare-engine ENGINE`` (the other engine): the EG and LEVEL runs of Tables 1-3 and
+  4 again on that engine (same seed, duration, delay and plant, in the same batch) and the
+  sim-to-sim table (``sim_to_sim``, :mod:`.sim_to_sim`): per condition each group's eta_PF on
+  both engines, the gap MuJoCo - PyBullet and the falls; under it the worst gaps, the falls and
+  EG's wins over LEVEL on each engine (docs/sim_to_sim.md); ``report.json``'s ``"sim_to_sim"``
+  and ``"compare_sim"`` (the other engine's ``"sim"``);
 * ``summary.md`` (every table, the figures and the plain statement of where LEVEL or REF19
   beat EG), ``report.json`` (everything, machine-readable) and ``runs.json`` (every run).
 
@@ -37,12 +43,27 @@ mass variants keep theirs), motor strength, feet, frictions, IMU mount and delay
 ``--duration-s`` is given (for tests and smoke runs).
 
 Modules: :mod:`.plan` (the runs), :mod:`.aggregate` (means, bins), :mod:`.tables`,
-:mod:`.figures`, :mod:`.verdicts`, :mod:`.summary`, :mod:`.build` (orchestration and ``main``);
-the paper's numbers are :mod:`doggo_sim.experiments.paper_data`.
+:mod:`.sim_to_sim`, :mod:`.figures`, :mod:`.verdicts`, :mod:`.summary`, :mod:`.build`
+(orchestration and ``main``); the paper's numbers are :mod:`doggo_sim.experiments.paper_data`.
 """
 
 from doggo_sim.experiments.paper_data import PAPER_ETA
-from doggo_sim.experiments.report.build import FIGURE_FILES, TABLE_FILES, build, main
+from doggo_sim.experiments.report.build import (
+    FIGURE_FILES,
+    SIM_TO_SIM_FILE,
+    TABLE_FILES,
+    build,
+    main,
+)
 from doggo_sim.experiments.report.plan import TABLE4_GROUPS, plan
 
-__all__ = ["FIGURE_FILES", "PAPER_ETA", "TABLE4_GROUPS", "TABLE_FILES", "build", "main", "plan"]
+__all__ = [
+    "FIGURE_FILES",
+    "PAPER_ETA",
+    "SIM_TO_SIM_FILE",
+    "TABLE4_GROUPS",
+    "TABLE_FILES",
+    "build",
+    "main",
+    "plan",
+]

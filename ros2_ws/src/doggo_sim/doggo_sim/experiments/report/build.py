@@ -20,7 +20,8 @@ from doggo_sim.experiments.report.aggregate import (
     robustness,
     small_tilt_bins,
 )
-from doggo_sim.experiments.report.plan import plan
+from doggo_sim.experiments.report.plan import compare_runs, plan
+from doggo_sim.experiments.report.sim_to_sim import sim_to_sim_table
 from doggo_sim.experiments.report.summary import write_summary
 from doggo_sim.experiments.report.table_io import clean
 from doggo_sim.experiments.report.tables import (
@@ -49,6 +50,8 @@ TABLE_FILES = (
     "boundary",
     "small_tilts",
 )
+#: The table ``--compare-engine`` adds.
+SIM_TO_SIM_FILE = "sim_to_sim"
 FIGURE_FILES = (
     "fig6_timeseries.png",
     "fig7_tilt_vs_bench.png",
@@ -59,7 +62,7 @@ FIGURE_FILES = (
     "small_tilts.png",
 )
 #: Long runs first so that the pool ends together.
-RUN_ORDER = ("ramp", "real", "table", "robust", "random")
+RUN_ORDER = ("ramp", "real", "compare", "table", "robust", "random")
 MAX_LATENCY_STEPS = 7
 
 Runs = dict[str, list[RunResult]]
@@ -69,7 +72,7 @@ def run_all(
     exps: dict[str, list[RunSpec]], workers: int | None, progress: bool, ray_address: str | None
 ) -> tuple[Runs, list[RunSpec], list[RunResult]]:
     """Every planned run in one batch: results by experiment (eta_CG filled), and the batch."""
-    order = [(name, i) for name in RUN_ORDER for i in range(len(exps[name]))]
+    order = [(name, i) for name in RUN_ORDER if name in exps for i in range(len(exps[name]))]
     flat = [exps[name][i] for name, i in order]
     results = run_specs(flat, workers, progress, ray_address)
     by: Runs = {k: [None] * len(v) for k, v in exps.items()}  # type: ignore[list-item]  # all set below
@@ -87,8 +90,11 @@ def write_tables(
     exps: dict[str, list[RunSpec]],
     by: Runs,
     rig: list[dict[str, Any]] | None,
+    engines: tuple[str, str] | None = None,
+    latency_steps: int = 0,
 ) -> tuple[list[str], dict[str, Any]]:
-    """Every table; their markdown (in summary order) and the data report.json holds."""
+    """Every table; their markdown (in summary order) and the data report.json holds.
+    ``engines``: the runs' engine and ``--compare-engine``'s, for the sim-to-sim table."""
     tab, conds = by_condition(by["table"])
     robust = robustness(tab, exps["robust"], by["robust"])
     md = [table1(out, tab, conds), *eta_tables(out, tab, conds)]
@@ -107,6 +113,11 @@ def write_tables(
         "small_tilts": small,
         "verdicts": verdicts(tab, conds, gm, robust, boundary, by["random"]),
     }
+    if engines:
+        s2s_md, data["sim_to_sim"] = sim_to_sim_table(
+            out, by["table"] + by["real"], by["compare"], engines, latency_steps
+        )
+        md.append(s2s_md)
     return md, data
 
 
@@ -145,9 +156,12 @@ def build(
     latency_steps: int = 0,
     engine: str = "pybullet",
     sim_params: str | None = None,
+    compare_engine: str | None = None,
 ) -> dict[str, Any]:
     """Run every experiment and write the report folder; returns the report.json document.
-    ``sim_params``: an ``identify`` overlay file, every run's plant (:func:`.plan.plan`)."""
+    ``sim_params``: an ``identify`` overlay file, every run's plant (:func:`.plan.plan`);
+    ``compare_engine``: the EG and LEVEL runs of Tables 1-4 on that engine as well, and the
+    ``sim_to_sim`` table (:mod:`.sim_to_sim`)."""
     out.mkdir(parents=True, exist_ok=True)
     if sim_params:
         from doggo_sim.rig_data.sim_params import load_overlay
@@ -155,9 +169,12 @@ def build(
         latency_steps = load_overlay(sim_params).latency_steps
     t0 = time.perf_counter()
     exps = plan(seconds, seed, policy, quick, ref19_model, latency_steps, engine, sim_params)
+    if compare_engine:
+        exps["compare"] = compare_runs(exps, compare_engine)
     by, flat, results = run_all(exps, workers, progress, ray_address)
     wall = time.perf_counter() - t0
-    md_parts, data = write_tables(out, exps, by, rig_table4)
+    engines = (engine, compare_engine) if compare_engine else None
+    md_parts, data = write_tables(out, exps, by, rig_table4, engines, latency_steps)
     draw_figures(out, exps, by, data)
     settings = {"seconds": seconds, "seed": seed, "quick": quick, "policy": policy}
     settings |= {"ref19_model": results_ref19(flat), "latency_steps": latency_steps}
@@ -167,11 +184,16 @@ def build(
     if sim_params:  # as engine: no new key without an overlay
         settings["sim_params"] = sim_params
     sim = with_overlay(sim_description(engine), sim_params)
-    doc = {"settings": {**settings, "wall_s": wall}, "sim": sim, **data}
+    compare_sim: dict[str, Any] = {}  # as engine: no new key without --compare-engine
+    if compare_engine:
+        settings["compare_engine"] = compare_engine
+        compare_sim["compare_sim"] = with_overlay(sim_description(compare_engine), sim_params)
+    doc = {"settings": {**settings, "wall_s": wall}, "sim": sim, **compare_sim, **data}
     (out / "report.json").write_text(json.dumps(doc, indent=1, default=clean))
     runs: dict[str, Any] = {"specs": [asdict(s) for s in flat]}
     runs |= results_json([replace(r, series=None) for r in results], engine)
     runs["sim"] = sim
+    runs |= compare_sim
     (out / "runs.json").write_text(json.dumps(runs, indent=1))
     write_summary(out, doc, md_parts)
     return doc
@@ -196,6 +218,12 @@ def parser() -> argparse.ArgumentParser:
     cli.add_workers(ap)
     cli.add_latency(ap)
     cli.add_engine(ap)
+    ap.add_argument(
+        "--compare-engine",
+        metavar="ENGINE",
+        help="the other engine: EG and LEVEL at Table 1's and 4's conditions on it as well, "
+        "and the sim_to_sim table",
+    )
     cli.add_sim_params(ap, "every run's plant (its delay replaces --latency-steps)")
     ap.add_argument("--ref19-model", help="REF19 model file (default: trained once, cached)")
     ap.add_argument(
@@ -204,9 +232,22 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _check_compare_engine(name: str) -> None:
+    """``--compare-engine``'s value checked as ``--engine``'s is (ValueError naming the flag)."""
+    from doggo_sim.physics.engine import check_engine
+
+    try:
+        check_engine(name)
+    except ValueError as exc:
+        raise ValueError(f"--compare-engine: {exc}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point ``report``."""
-    args = parser().parse_args(argv)
+    ap = parser()
+    args = ap.parse_args(argv)
+    if args.compare_engine is not None and args.compare_engine == args.engine:
+        ap.error(f"--compare-engine {args.compare_engine} is the --engine: name the other engine")
     seconds = args.duration_s if args.duration_s is not None else (5.0 if args.quick else 30.0)
     try:
         from doggo_policy.policy_file import PolicyFileError, bundled_policy_path, load_policy
@@ -223,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
         from doggo_sim.rig_data.sim_params import load_overlay
 
         check_engine(args.engine)
+        if args.compare_engine is not None:
+            _check_compare_engine(args.compare_engine)
         if args.sim_params:
             load_overlay(args.sim_params)
     except ValueError as exc:
@@ -230,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     doc = build(args.out_dir, seconds, policy, args.quick, args.seed, args.workers,
                 args.ray_address, not args.no_progress, args.ref19_model, rig,
-                args.latency_steps, args.engine, args.sim_params)  # fmt: skip
+                args.latency_steps, args.engine, args.sim_params,
+                args.compare_engine)  # fmt: skip
     print((args.out_dir / "summary.md").read_text().split("## Group means")[0])
     s = doc["settings"]
     print(f"report written to {args.out_dir} ({s['runs']} runs, {s['wall_s']:.0f} s)")

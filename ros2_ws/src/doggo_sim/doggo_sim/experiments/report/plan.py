@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 from doggo_sim.experiments.conditions import NAMED_CONDITIONS, PAPER_CONDITIONS, PAPER_EPSILONS
@@ -11,6 +12,8 @@ from doggo_sim.experiments.runner import GROUPS, RunSpec
 
 TABLE4_GROUPS = ("PF", "CG", "EG", "LEVEL")
 CONTROLLED = ("EG", "REF19", "LEVEL")
+#: The groups of the sim-to-sim table (``report --compare-engine``).
+SIM_TO_SIM_GROUPS = ("EG", "LEVEL")
 #: The conditions of Tables 1-3 and of Fig. 10 in a ``--quick`` report.
 QUICK_CONDITIONS = ((100.0, 90.0), (50.0, 45.0))
 QUICK_ROBUST_CONDITIONS = ((100.0, 90.0),)
@@ -117,6 +120,17 @@ def plan(
         ],
         "real": _real_runs(spec, seconds, quick),
     }
+
+
+def compare_runs(exps: dict[str, list[RunSpec]], engine: str) -> list[RunSpec]:
+    """The sim-to-sim runs: every EG and LEVEL run of Tables 1-3 and of Table 4 again on
+    ``engine`` (same seed, duration, delay and plant; no series)."""
+    return [
+        replace(s, engine=engine, record_series=False)
+        for name in ("table", "real")
+        for s in exps[name]
+        if s.group in SIM_TO_SIM_GROUPS
+    ]
 
 
 def robust_name(s: RunSpec) -> str:

@@ -26,6 +26,11 @@ def write_summary(out: Path, doc: dict[str, Any], md_parts: list[str]) -> None:
         f" REF19 model `{s['ref19_model']}`; {s['wall_s']:.0f} s wall"
         + (f" on Ray `{s['ray_address']}`" if s["ray_address"] else "")
         + (f"; plant: the overlay `{s['sim_params']}`" if s.get("sim_params") else "")
+        + (
+            f"; EG and LEVEL of Tables 1-4 on {s['compare_engine']} as well (sim-to-sim table)"
+            if s.get("compare_engine")
+            else ""
+        )
         + ".",
         "",
         "## Verdict",
