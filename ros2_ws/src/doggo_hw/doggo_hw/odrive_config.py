@@ -79,7 +79,8 @@ def calib_range_for(
 #: CPR is confirmed.
 CALIB_RANGE = calib_range_for(CALIB_SCAN_DISTANCE_RAD)
 #: ``motor.config.current_lim`` [A] in the damped safe state (zero stiffness, damping only):
-#: link torque at most 3 x 10 A x 8.27/340 = 0.73 N·m, a leg a person can move.
+#: link torque at most the gear ratio x 10 A x the torque constant (``actuator.ODRIVE``), about
+#: 0.73 N·m, a leg a person can move.
 DAMPED_CURRENT_LIMIT_A = 10.0
 SAFE_STATES = ("damped", "idle")
 
