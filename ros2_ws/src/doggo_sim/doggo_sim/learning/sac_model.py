@@ -144,8 +144,8 @@ def mean_layer(model: SAC) -> tuple[torch.nn.Linear, float]:
 def new_model(cfg: TrainConfig, env: gym.Env, tensorboard_log: str | None = None) -> WarmStartSAC:
     """A fresh :class:`WarmStartSAC` for ``env`` from the config's ``sac`` section.
 
-    The Gaussian head starts calm: std = exp(initial_log_std) around the stand pose instead of
-    SB3's std ~ 1 (tanh-saturated jumps that only teach the robot to fall).
+    The Gaussian head starts calm (``sac.calm_init``): std = exp(initial_log_std) around the
+    stand pose instead of SB3's std ~ 1 (tanh-saturated jumps that only teach the robot to fall).
     """
     sac = cfg.sac
     model = WarmStartSAC(
@@ -159,6 +159,8 @@ def new_model(cfg: TrainConfig, env: gym.Env, tensorboard_log: str | None = None
         device="cpu",
         **sac.sb3_kwargs(),
     )
+    if not sac.calm_init:
+        return model
     with torch.no_grad():
         if isinstance(model.actor.log_std, torch.nn.Linear):
             model.actor.log_std.bias.fill_(sac.initial_log_std)

@@ -166,6 +166,9 @@ class SacSettings:
     net_arch: tuple[int, ...] = (256, 256)
     #: The Gaussian head's initial log std (SB3's std ~ 1 only teaches the robot to fall).
     initial_log_std: float = -2.0
+    #: The actor's calm start: the log std head at ``initial_log_std`` and the mean head's
+    #: weights x 0.1 (bias 0); False keeps SB3's own initialisation (an ablation).
+    calm_init: bool = True
     #: The actor's learning rate over the critic's (:class:`~.sac_model.WarmStartSAC`).
     actor_lr_scale: float = 0.1
     #: Asymmetric actor-critic: the critics also see the undelayed measurement and the
