@@ -127,6 +127,11 @@ def test_sim_params_is_the_plant_and_the_summary_names_it(ros, tmp_path, engine)
         assert proc.wait(90.0) == 0, proc.tail()
         proc.stop()  # ended as asked: the spin below is not to fail on it
         summaries.append(json.loads(out.read_text()))
+    # The overlay run's own statuses may still arrive: drain them, so that the status waited
+    # for is the third run's (else the wait ends at once and SIGINT meets a process that has
+    # not yet installed its handler: exit -2).
+    ros.spin_for(0.5)
+    statuses.clear()
     running = ros.start(MODULE, lockstep=False, startup_timeout_s=0.2, diagnostics_period_s=0.2,
                         sim_params=str(overlay), engine=engine)  # fmt: skip
     ros.spin_until(lambda: any("sim_params.file" in v for v in statuses), 30.0, "a status")
