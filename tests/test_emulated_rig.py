@@ -145,6 +145,13 @@ def _fast_gil_switching():
     sys.setswitchinterval(old)
 
 
+#: Real-time runs of several processes on a 2-core machine: a run starved by other load (late
+#: messages, a fall) fails although nothing is wrong; seen in CI rehearsals on a slow machine
+#: (2026-12-22), each passing when rerun alone. One rerun, no more: a real defect fails twice.
+REAL_TIME_RERUN = pytest.mark.flaky(reruns=1, reruns_delay=2)
+
+
+@REAL_TIME_RERUN
 def test_sim_odrive_plant_and_driver_agree(ros_domain, tmp_path):
     from doggo_sim.emulation.sim_devices import SimMotorPlant
 
@@ -239,6 +246,7 @@ def _monitored_run(ros, tag: str, policy: Path, plant: tuple[str, ...]) -> dict:
     return s
 
 
+@REAL_TIME_RERUN
 def test_emulated_rig_eta_matches_sim(ros):
     """The rig balances within 3 pp of sim_node's eta_PF on the same condition and control
     path: balance in timer mode and tilt_monitor on both; sim_node in real time (what a
