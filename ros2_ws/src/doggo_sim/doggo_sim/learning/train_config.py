@@ -249,7 +249,11 @@ class DemonstrationSettings:
     """``demonstrations:``: the warm start (LEVEL's transitions in the replay buffer before
     SAC starts, behaviour cloning of the actor, critic-only updates)."""
 
-    controller: str | None = None  #: "level" or None (no warm start): named, never implied
+    #: "level", "policy" (a policy file: the actor starts as its copy, and its transitions
+    #: fill the buffer: fine-tuning a finished file) or None (no warm start): named, never implied
+    controller: str | None = None
+    #: The file of ``controller: policy`` ('' = the bundled policy file).
+    policy_file: str = ""
     steps: int = 20_000
     action_noise: float = 0.3
     bc_steps: int = 3000
@@ -261,8 +265,10 @@ class DemonstrationSettings:
     bc_weight: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.controller not in (None, "level"):
+        if self.controller not in (None, "level", "policy"):
             raise ValueError(f"unknown demonstration controller {self.controller!r}")
+        if self.policy_file and self.controller != "policy":
+            raise ValueError("demonstrations.policy_file needs controller: policy")
 
 
 #: The training's curriculum: amplitude 0.3-1.0 x the calibrated stroke and epsilon within

@@ -1,8 +1,10 @@
-"""The warm start: LEVEL's transitions in SAC's replay buffer, behaviour cloning of the actor,
-critic-only updates, and an optional behaviour-cloning term kept in every actor update."""
+"""The warm start: a demonstrator's transitions in SAC's replay buffer (LEVEL, or a policy
+file), the actor cloned from it (behaviour cloning of LEVEL; the file's weights copied), critic-only
+updates, and an optional behaviour-cloning term kept in every actor update."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -12,9 +14,9 @@ import torch
 from stable_baselines3 import SAC
 
 from doggo_policy import contract
-from doggo_policy.policy_file import observation_normalization
+from doggo_policy.policy_file import bundled_policy_path, load_policy, observation_normalization
 from doggo_sim.control.level import LevelController
-from doggo_sim.learning.sac_model import policy_observation
+from doggo_sim.learning.sac_model import mean_layer, policy_observation
 from doggo_sim.learning.train_config import TrainConfig
 
 
@@ -75,16 +77,40 @@ def install_bc_term(model: SAC, cfg: TrainConfig, demos_path: Path) -> None:
         )
 
 
+def demonstration_file(cfg: TrainConfig) -> Path:
+    """The policy file of ``demonstrations.controller: policy`` ('' = the bundled file)."""
+    return Path(cfg.demonstrations.policy_file or bundled_policy_path())
+
+
+def _demonstrator(
+    cfg: TrainConfig,
+) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[], None]]:
+    """(contract-unit observation -> joint targets [rad], reset) of the config's controller."""
+    demo = cfg.demonstrations
+    if demo.controller == "policy":
+        module = load_policy(demonstration_file(cfg)).module
+
+        def act(raw: np.ndarray) -> np.ndarray:
+            with torch.inference_mode():
+                out = module(torch.as_tensor(raw, dtype=torch.float32)[None])
+            return out[0].numpy().astype(np.float64)
+
+        return act, lambda: None
+    ctrl = LevelController(demo.level_gains)
+    return ctrl, ctrl.reset
+
+
 def _collect(
     model: SAC, env: gym.Env, cfg: TrainConfig
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """LEVEL's noisy transitions into the replay buffer; returns (observations, clean actions)."""
+    """The demonstrator's noisy transitions into the replay buffer; returns (observations,
+    clean actions)."""
     demo = cfg.demonstrations
-    ctrl = LevelController(demo.level_gains)
+    ctrl, ctrl_reset = _demonstrator(cfg)
     rng = np.random.default_rng(cfg.seed + 99)
     offset, obs_scale = (np.asarray(v, dtype=np.float32) for v in observation_normalization())
     obs, _ = env.reset()
-    ctrl.reset()
+    ctrl_reset()
     actions, observations = [], []
     for _ in range(demo.steps):
         raw = policy_observation(obs) * obs_scale + offset  # contract units for the controller
@@ -107,7 +133,7 @@ def _collect(
         obs = nxt
         if term or trunc:
             obs, _ = env.reset()
-            ctrl.reset()
+            ctrl_reset()
     return observations, actions
 
 
@@ -121,18 +147,45 @@ def add_demonstrations(
     for :func:`install_bc_term`.
     """
     demo = cfg.demonstrations
-    if demo.controller != "level":
+    if demo.controller not in ("level", "policy"):
         raise ValueError(f"unknown demonstration controller {demo.controller!r}")
+    if demo.controller == "policy":
+        copy_actor_from_file(model, demonstration_file(cfg))
     observations, actions = _collect(model, env, cfg)
     model.num_timesteps = 0
     if demos_path is not None and demo.bc_weight > 0.0:
         # The clean demonstrations of the behaviour-cloning term (kept for --resume).
         demos_path.parent.mkdir(parents=True, exist_ok=True)
         np.savez(demos_path, observations=np.array(observations), actions=np.array(actions))
-    if demo.bc_steps > 0:
+    if demo.bc_steps > 0 and demo.controller == "level":  # a file's actor is already exact
         behaviour_clone(model, observations, actions, demo.bc_steps, cfg.sac.initial_log_std)
     if demo.critic_warmup_steps > 0:
         warm_up_critic(model, demo.critic_warmup_steps)
+
+
+def copy_actor_from_file(model: SAC, path: Path) -> None:
+    """SB3's actor mean path (latent_pi -> mu) set to a policy file's (``actor_from_sac`` in
+    reverse); the Gaussian head's log std keeps its initial value.  ValueError where the file's
+    layers or its observation normalisation differ from the model's."""
+    state = load_policy(path).module.state_dict()
+    offset, scale = (torch.tensor(v, dtype=torch.float32) for v in observation_normalization())
+    if not (torch.equal(state["obs_offset"], offset) and torch.equal(state["obs_scale"], scale)):
+        raise ValueError(f"{path}: its observation normalisation is not the env's")
+    dst = [m for m in model.actor.latent_pi if isinstance(m, torch.nn.Linear)]
+    dst.append(mean_layer(model)[0])
+    src = sorted({k.rsplit(".", 1)[0] for k in state if k.endswith(".weight")}, key=_layer_order)
+    shapes = [tuple(state[f"{k}.weight"].shape) for k in src]
+    if shapes != [tuple(d.weight.shape) for d in dst]:
+        raise ValueError(f"{path}: layers {shapes} do not fit the model's actor")
+    with torch.no_grad():
+        for k, d in zip(src, dst, strict=True):
+            d.weight.copy_(state[f"{k}.weight"])
+            d.bias.copy_(state[f"{k}.bias"])
+
+
+def _layer_order(name: str) -> tuple[int, int]:
+    """latent.0, latent.2, ... then mu."""
+    return (1, 0) if name == "mu" else (0, int(name.rsplit(".", 1)[1]))
 
 
 def warm_up_critic(model: SAC, steps: int) -> None:
