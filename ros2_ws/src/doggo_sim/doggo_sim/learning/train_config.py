@@ -244,6 +244,10 @@ class EvalSettings:
             raise ValueError("every_steps and episodes must be > 0")
 
 
+#: The warm start's demonstrators (``demonstrations.controller``).
+DEMONSTRATORS = ("level", "policy")
+
+
 @dataclass(frozen=True)
 class DemonstrationSettings:
     """``demonstrations:``: the warm start (LEVEL's transitions in the replay buffer before
@@ -265,7 +269,7 @@ class DemonstrationSettings:
     bc_weight: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.controller not in (None, "level", "policy"):
+        if self.controller is not None and self.controller not in DEMONSTRATORS:
             raise ValueError(f"unknown demonstration controller {self.controller!r}")
         if self.policy_file and self.controller != "policy":
             raise ValueError("demonstrations.policy_file needs controller: policy")

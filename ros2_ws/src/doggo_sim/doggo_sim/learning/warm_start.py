@@ -16,8 +16,9 @@ from stable_baselines3 import SAC
 from doggo_policy import contract
 from doggo_policy.policy_file import bundled_policy_path, load_policy, observation_normalization
 from doggo_sim.control.level import LevelController
+from doggo_sim.learning.rollout import torch_controller
 from doggo_sim.learning.sac_model import mean_layer, policy_observation
-from doggo_sim.learning.train_config import TrainConfig
+from doggo_sim.learning.train_config import DEMONSTRATORS, TrainConfig
 
 
 class BCRegularizedOptimizer:
@@ -88,14 +89,7 @@ def _demonstrator(
     """(contract-unit observation -> joint targets [rad], reset) of the config's controller."""
     demo = cfg.demonstrations
     if demo.controller == "policy":
-        module = load_policy(demonstration_file(cfg)).module
-
-        def act(raw: np.ndarray) -> np.ndarray:
-            with torch.inference_mode():
-                out = module(torch.as_tensor(raw, dtype=torch.float32)[None])
-            return out[0].numpy().astype(np.float64)
-
-        return act, lambda: None
+        return torch_controller(load_policy(demonstration_file(cfg)).module), lambda: None
     ctrl = LevelController(demo.level_gains)
     return ctrl, ctrl.reset
 
@@ -147,7 +141,7 @@ def add_demonstrations(
     for :func:`install_bc_term`.
     """
     demo = cfg.demonstrations
-    if demo.controller not in ("level", "policy"):
+    if demo.controller not in DEMONSTRATORS:
         raise ValueError(f"unknown demonstration controller {demo.controller!r}")
     if demo.controller == "policy":
         copy_actor_from_file(model, demonstration_file(cfg))
@@ -173,7 +167,7 @@ def copy_actor_from_file(model: SAC, path: Path) -> None:
         raise ValueError(f"{path}: its observation normalisation is not the env's")
     dst = [m for m in model.actor.latent_pi if isinstance(m, torch.nn.Linear)]
     dst.append(mean_layer(model)[0])
-    src = sorted({k.rsplit(".", 1)[0] for k in state if k.endswith(".weight")}, key=_layer_order)
+    src = [k.removesuffix(".weight") for k in state if k.endswith(".weight")]  # latent.*, mu
     shapes = [tuple(state[f"{k}.weight"].shape) for k in src]
     if shapes != [tuple(d.weight.shape) for d in dst]:
         raise ValueError(f"{path}: layers {shapes} do not fit the model's actor")
@@ -181,11 +175,6 @@ def copy_actor_from_file(model: SAC, path: Path) -> None:
         for k, d in zip(src, dst, strict=True):
             d.weight.copy_(state[f"{k}.weight"])
             d.bias.copy_(state[f"{k}.bias"])
-
-
-def _layer_order(name: str) -> tuple[int, int]:
-    """latent.0, latent.2, ... then mu."""
-    return (1, 0) if name == "mu" else (0, int(name.rsplit(".", 1)[1]))
 
 
 def warm_up_critic(model: SAC, steps: int) -> None:
