@@ -16,7 +16,7 @@ def tilt_from_quaternion(q: Sequence[float]) -> float:
     is the third column of R; its dot product with world z is ``1 - 2 (x^2 + y^2)`` for a unit
     quaternion.  Raises ValueError for a non-finite or zero quaternion.
     """
-    x, y, z, w = (float(v) for v in q)
+    x, y, z, w = map(float, q)
     n2 = x * x + y * y + z * z + w * w
     if not math.isfinite(n2) or n2 < 1e-12:
         raise ValueError(f"invalid quaternion {tuple(q)}")

@@ -15,7 +15,7 @@ if TYPE_CHECKING:
 
 def normalize(q: QuatLike) -> tuple[float, float, float, float]:
     """Unit quaternion with w >= 0; ValueError for zero or non-finite input."""
-    x, y, z, w = (float(v) for v in q)
+    x, y, z, w = map(float, q)
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if not math.isfinite(n) or n < 1e-9:
         raise ValueError(f"invalid quaternion {tuple(q)}")

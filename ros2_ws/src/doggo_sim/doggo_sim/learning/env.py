@@ -245,7 +245,7 @@ class DoggoBalanceEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (contract.ACTION_SIZE,):
             raise ValueError(f"action must have {contract.ACTION_SIZE} entries, got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError(f"action contains non-finite values: {a.tolist()}")
         # np.minimum / np.maximum: np.clip's Python wrapper costs several times more.
         a = np.minimum(np.maximum(a, -1.0), 1.0)

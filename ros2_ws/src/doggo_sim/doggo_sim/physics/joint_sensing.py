@@ -1,14 +1,15 @@
 """The ODrive firmware's joint estimates, engine-neutral: what the cascade and the bridge read.
 
-The same law as :meth:`doggo_sim.physics.world.DoggoWorld._estimates` (the PyBullet world keeps
-its own copy on its hot path): the position rounded to the encoder count, the velocity the
-PLL's, delayed by 2 / bandwidth and interpolated between the physics steps.
+The position rounded to the encoder count, the velocity the PLL's, delayed by 2 / bandwidth
+and interpolated between the physics steps.  Both engines' worlds step their joints through
+:meth:`FirmwareEstimates.drive` (the estimates and the cascade in one loop: the hot path) and
+read them through :meth:`FirmwareEstimates.estimates`.
 """
 
 from __future__ import annotations
 
 from doggo_policy import contract
-from doggo_sim.physics.actuator_model import EncoderModel
+from doggo_sim.physics.actuator_model import EncoderModel, LinkActuator
 
 
 class FirmwareEstimates:
@@ -39,3 +40,31 @@ class FirmwareEstimates:
         return [round(x * c) / c for x in q], [
             v + w * (p - v) for v, p in zip(dq, prev, strict=True)
         ]
+
+    def drive(
+        self,
+        act: LinkActuator,
+        targets: list[float],
+        q: list[float],
+        dq: list[float],
+        strength: float,
+    ) -> list[float]:
+        """The link torques [N·m] the motors produce this physics step: ``act``'s cascade
+        (:meth:`LinkActuator.torques`) on the estimates of the true states ``q``, ``dq``, times
+        the motor strength; the velocities become the PLL delay's history.  The same
+        operations in the same order as those two calls, in one loop."""
+        prev, self._prev = self._prev, dq
+        pg, kd, vl, lim = act.pos_gain, act.damping, act.vel_limit, act.torque_limit
+        c, w = self._counts, self._weight
+        out = []
+        if self._enabled:
+            for t, x, v, p in zip(targets, q, dq, prev, strict=True):
+                e = pg * (t - round(x * c) / c)
+                tau = kd * ((vl if e > vl else -vl if e < -vl else e) - (v + w * (p - v)))
+                out.append(strength * (lim if tau > lim else -lim if tau < -lim else tau))
+        else:
+            for t, x, v in zip(targets, q, dq, strict=True):
+                e = pg * (t - x)
+                tau = kd * ((vl if e > vl else -vl if e < -vl else e) - v)
+                out.append(strength * (lim if tau > lim else -lim if tau < -lim else tau))
+        return out

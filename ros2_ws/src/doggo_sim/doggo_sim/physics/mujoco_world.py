@@ -231,14 +231,12 @@ class MujocoWorld(WorldBase):
         p0, delta = prev.tolist(), (nxt - prev).tolist()
         bench_vel = [x / cdt for x in delta]
         bench_q = [[a + (k / n) * b for a, b in zip(p0, delta, strict=True)] for k in range(n)]
-        tgt_l, strength = tgt.tolist(), self._strength
+        tgt_l, strength, act, drive = tgt.tolist(), self._strength, self._act, self._sense.drive
+        qpos_m, qvel_m, frc_m = self._qpos_m, self._qvel_m, self._frc_m
         for k in range(n):  # views of MjData's arrays (_views): no index arrays, no copies
             self._qpos_b[:] = bench_q[k]
             self._qvel_b[:] = bench_vel
-            q, dq = self._sense.estimates(
-                self._qpos_m.tolist(), self._qvel_m.tolist(), advance=True
-            )
-            self._frc_m[:] = [strength * x for x in self._act.torques(tgt_l, q, dq)]
+            frc_m[:] = drive(act, tgt_l, qpos_m.tolist(), qvel_m.tolist(), strength)
             mujoco.mj_step(m, d)
             self.t += dt
         if not np.isfinite(self._qpos).all():

@@ -22,6 +22,7 @@ from doggo_policy import contract
 from doggo_policy.kinematics import foot_position
 from doggo_sim.physics.bullet import bullet_client, client, pb
 from doggo_sim.physics.feet import FootGeometry
+from doggo_sim.physics.joint_sensing import FirmwareEstimates
 from doggo_sim.physics.robot_model import knee_angles
 from doggo_sim.physics.scene import foot_contact, load_scene
 from doggo_sim.physics.sim_config import SimConfig as SimConfig  # re-exported: the old home
@@ -60,12 +61,11 @@ class DoggoWorld(WorldBase):
         self.torques = np.zeros(contract.NUM_JOINTS)
         self.targets = contract.nominal_array()
         self._act = self.cfg.actuator
-        self._enc = self.cfg.encoder
-        #: Share of a physics step the PLL's delay spans (velocity interpolation weight).
-        self._pll_weight = min(1.0, self._enc.velocity_delay_s / self.cfg.physics_dt)
+        #: The firmware's estimates and the PLL delay's history (shared with MuJoCo's world).
+        self._sense = FirmwareEstimates(
+            self.cfg.encoder, self.cfg.physics_dt, self.cfg.encoder_model
+        )
         self._strength = self.cfg.motor_strength
-        #: Joint velocities at the previous physics step (the PLL delay interpolates from it).
-        self._dq_prev = [0.0] * contract.NUM_JOINTS
         self._measured: tuple[np.ndarray, np.ndarray] | None = None
         self._bench_prev = np.zeros(3)
         self._bench_next = np.zeros(3)
@@ -184,7 +184,7 @@ class DoggoWorld(WorldBase):
         p.resetBasePositionAndOrientation(self.robot, tuple(base.tolist()), orn)
         p.resetBaseVelocity(self.robot, (0, 0, 0), (0, 0, 0))
         self.targets = np.array(q, dtype=float)
-        self._dq_prev = [0.0] * contract.NUM_JOINTS
+        self._sense.reset()
         self._measure()
 
     def step(self, targets: np.ndarray | list[float] | tuple[float, ...]) -> None:
@@ -202,7 +202,7 @@ class DoggoWorld(WorldBase):
         prev_l, delta_l = prev.tolist(), (nxt - prev).tolist()
         robot, motors, bench, bench_ids = self.robot, self.motor_ids, self.bench, self.bench_ids
         tgt_l = tgt.tolist()
-        strength = self._strength
+        strength, act, drive = self._strength, self._act, self._sense.drive
         for k in range(n):
             frac = (k + 1) / n
             pb.setJointMotorControlArray(
@@ -216,43 +216,24 @@ class DoggoWorld(WorldBase):
                 velocityGains=_BENCH_VEL_GAINS,
                 physicsClientId=cid,
             )
-            tau = self._cascade(tgt_l, pb.getJointStates(robot, motors, physicsClientId=cid))
+            states = pb.getJointStates(robot, motors, physicsClientId=cid)
+            q, dq = [s[0] for s in states], [s[1] for s in states]
             pb.setJointMotorControlArray(
                 robot,
                 motors,
                 pb.TORQUE_CONTROL,
-                forces=[strength * x for x in tau],
+                forces=drive(act, tgt_l, q, dq, strength),
                 physicsClientId=cid,
             )
             pb.stepSimulation(physicsClientId=cid)
             self.t += dt
         self._measure()
 
-    def _estimates(self, states: list, advance: bool) -> tuple[list[float], list[float]]:
-        """The firmware's position and velocity estimates [rad, rad/s] of joint states; with
-        ``advance`` (a physics step, not a read) the velocities become the PLL delay's history."""
-        q = [s[0] for s in states]
-        dq = [s[1] for s in states]
-        prev = self._dq_prev
-        if advance:
-            self._dq_prev = dq
-        if not self.cfg.encoder_model:
-            return q, dq
-        c, w = self._enc.counts_per_link_rad, self._pll_weight
-        return [round(x * c) / c for x in q], [
-            v + w * (p - v) for v, p in zip(dq, prev, strict=True)
-        ]
-
-    def _cascade(self, targets: list[float], states: list) -> list[float]:
-        """The controller's link torques [N·m] for this physics step (firmware estimates)."""
-        q, dq = self._estimates(states, advance=True)
-        return self._act.torques(targets, q, dq)
-
     def _measure(self) -> None:
         """What the bridge reads now: estimates, and the controller's torque output at this
         instant (Iq × the configured torque constant)."""
         states = pb.getJointStates(self.robot, self.motor_ids, physicsClientId=self._cid)
-        q, dq = self._estimates(states, advance=False)
+        q, dq = self._sense.estimates([s[0] for s in states], [s[1] for s in states], advance=False)
         self.torques = np.array(self._act.torques(self.targets.tolist(), q, dq))
         self._measured = (np.array(q), np.array(dq))
 

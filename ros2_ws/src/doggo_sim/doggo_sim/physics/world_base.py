@@ -28,7 +28,7 @@ def checked_targets(targets: np.ndarray | list[float] | tuple[float, ...]) -> np
     tgt = np.asarray(targets, dtype=float)
     if tgt.shape != (contract.NUM_JOINTS,):
         raise ValueError(f"expected {contract.NUM_JOINTS} joint targets, got shape {tgt.shape}")
-    if not np.all(np.isfinite(tgt)):
+    if not np.isfinite(tgt).all():
         raise ValueError(f"non-finite joint targets {tgt.tolist()}")
     return np.minimum(np.maximum(tgt, _LOWER), _UPPER)
 
