@@ -16,7 +16,12 @@ from doggo_policy import contract
 from doggo_policy.policy_file import PolicyFileError, load_policy
 from doggo_sim.learning.export import actor_from_sac
 from doggo_sim.learning.sac_model import PrivilegedObservation
-from doggo_sim.learning.selection import EVAL_CSV_COLUMNS, best_eta_in_csv, evaluate_eta
+from doggo_sim.learning.selection import (
+    EVAL_CSV_COLUMNS,
+    best_eta_in_csv,
+    evaluate_eta,
+    selection_score,
+)
 from doggo_sim.learning.train import main, settings_not_applied
 from doggo_sim.learning.train_config import (
     DEFAULT_CONFIG_PATH,
@@ -523,3 +528,40 @@ def test_init_from_names_the_settings_the_checkpoint_keeps(tmp_path):
     assert notices[1].startswith("sac.ent_coef 0.002 is not applied: the checkpoint's carries on")
     assert "'auto'" in notices[1]
     assert notices[0].startswith("sac.buffer_size 1000 is not applied")
+
+
+def test_selection_trunk_mass_scores_a_robot_of_that_mass():
+    """A (delta, epsilon, mass) selection row runs that condition on a robot of that trunk
+    mass, and its eta_PF enters the worst case (the held stance tilts more when heavier: at
+    100/45 about -6 % at 3 kg, -8 % at the model's 4.16 kg, -10 % at 5 kg)."""
+    held = _Jerky(0.0)
+    cfg = load_config(
+        None,
+        {
+            "eval": {
+                "episodes": 1,
+                "seconds": 2.0,
+                "selection_seconds": 2.0,
+                "selection_conditions": [],
+                "selection_trunk_mass": [[100.0, 45.0, 5.0]],
+            }
+        },
+    )
+    by_mass = {
+        m: evaluate_eta(held, cfg, cfg.seed, (100.0, 45.0), 1, 2.0, trunk_mass_kg=m)["eta_pf"]
+        for m in (None, 3.0, 5.0)
+    }
+    assert by_mass[3.0] > by_mass[None] + 1.0 and by_mass[5.0] < by_mass[None] - 0.5, by_mass
+    res = selection_score(held, cfg)
+    assert res["eta_pf_worst"] < res["eta_pf"] - 0.5, res
+    assert res["eta_pf_worst"] == pytest.approx(by_mass[5.0], abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "bad", [[[100.0, 45.0]], [[100.0, 45.0, 0.0]], [[100.0, 200.0, 3.0]], [[-1.0, 45.0, 3.0]]]
+)
+def test_bad_selection_trunk_mass_refused(tmp_path, bad):
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump({"eval": {"selection_trunk_mass": bad}}))
+    with pytest.raises(ValueError, match="selection_trunk_mass"):
+        load_config(path)

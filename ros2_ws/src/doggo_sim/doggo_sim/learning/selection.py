@@ -1,7 +1,8 @@
 """The trainer's periodic evaluation and the choice of ``best_policy.pt``.
 
 Each evaluation runs the actor deterministically at the training condition and, for the score,
-at ``eval.selection_conditions`` and ``eval.selection_latency_steps``: the score is the worst
+at ``eval.selection_conditions``, ``eval.selection_latency_steps`` and
+``eval.selection_trunk_mass``: the score is the worst
 eta_PF [%] of them all; a fall or a walk faster than ``eval.max_drift_mm_s`` makes it
 ineligible.  eta_PF is None where it is undefined (no bench tilt); such an evaluation has no
 score (``nan`` in ``eval.csv``).
@@ -49,6 +50,7 @@ def controller_eta(
     episodes: int | None = None,
     seconds: float | None = None,
     latency_steps: int | None = None,
+    trunk_mass_kg: float | None = None,
 ) -> dict[str, Any]:
     """Deterministic episodes of a controller (obs -> joint targets: an actor, LEVEL): eta_PF
     [%] (None if undefined), mean tilts [deg], falls and drift.
@@ -57,15 +59,18 @@ def controller_eta(
     (:meth:`DoggoWorld.stance_on_platform`) per second of episode, over the episodes (a policy
     that shuffles its feet walks off the bench in minutes while its eta_PF over 10 s looks fine).
 
-    At the training condition with ``cfg.eval``'s episodes, length and observation delay
-    unless ``condition`` (delta [deg/s], epsilon [deg]), ``episodes``, ``seconds`` or
-    ``latency_steps`` say otherwise.  Episode k is seeded ``10_000 + seed + k``.
+    At the training condition with ``cfg.eval``'s episodes, length and observation delay on
+    the config's robot unless ``condition`` (delta [deg/s], epsilon [deg]), ``episodes``,
+    ``seconds``, ``latency_steps`` or ``trunk_mass_kg`` say otherwise.  Episode k is seeded
+    ``10_000 + seed + k``.
     """
     ev = cfg.eval
     env = DoggoBalanceEnv(
         cfg.env.disturbance_config(condition),
         noise=cfg.env.noise_config(ev.latency_steps if latency_steps is None else latency_steps),
-        episode=cfg.env.episode_config(ev.seconds if seconds is None else float(seconds)),
+        episode=cfg.env.episode_config(
+            ev.seconds if seconds is None else float(seconds), trunk_mass_kg
+        ),
         sim_config=cfg.env.sim_config(),
     )
     cfg.env.apply_plant(env)
@@ -94,12 +99,15 @@ def _worst(a: float | None, b: float | None) -> float | None:
 
 def selection_score(actor: Any, cfg: TrainConfig) -> dict[str, Any]:
     """One periodic evaluation: the training condition's result plus ``eta_pf_worst`` (the
-    worst eta_PF over it, the selection conditions and the selection delays), ``falls_all``
+    worst eta_PF over it, the selection conditions, delays and trunk masses), ``falls_all``
     and the worst ``drift_mm_s`` of them all."""
     res = evaluate_eta(actor, cfg, seed=cfg.seed)
     worst, falls_all, drift = res["eta_pf"], res["falls"], res["drift_mm_s"]
     extra: list[dict[str, Any]] = [{"condition": c} for c in cfg.eval.selection_conditions]
     extra += [{"latency_steps": lat} for lat in cfg.eval.selection_latency_steps]
+    extra += [
+        {"condition": (d, e), "trunk_mass_kg": m} for d, e, m in cfg.eval.selection_trunk_mass
+    ]
     for kw in extra:
         r = evaluate_eta(
             actor, cfg, seed=cfg.seed, episodes=1, seconds=cfg.eval.selection_seconds, **kw

@@ -117,11 +117,13 @@ class EnvSettings:
             obs_noise=self.obs_noise, action_noise=self.action_noise, latency_steps=latency_steps
         )
 
-    def episode_config(self, seconds: float | None = None) -> env_config.EpisodeConfig:
+    def episode_config(
+        self, seconds: float | None = None, trunk_mass_kg: float | None = None
+    ) -> env_config.EpisodeConfig:
         """The training episode (``seconds``: an evaluation's length, without the drift limit),
-        with the overlay's trunk mass."""
+        with ``trunk_mass_kg`` or else the overlay's trunk mass."""
         v = self.sim_params_values
-        mass = None if v is None else v.trunk_mass_kg
+        mass = trunk_mass_kg if trunk_mass_kg is not None or v is None else v.trunk_mass_kg
         if seconds is not None:
             return env_config.EpisodeConfig(seconds=seconds, trunk_mass_kg=mass)
         return env_config.EpisodeConfig(
@@ -223,6 +225,9 @@ class EvalSettings:
     #: Observation delays [control periods] at which the training condition is also evaluated
     #: (one episode of ``selection_seconds`` each) for the worst case.
     selection_latency_steps: tuple[int, ...] = ()
+    #: (delta_deg_s, epsilon_deg, trunk_mass_kg) conditions evaluated on a robot of that trunk
+    #: mass (one episode of ``selection_seconds`` each) for the worst case.
+    selection_trunk_mass: tuple[tuple[float, float, float], ...] = ()
     #: Observation delay [control periods] of every evaluation (the rig has 2-3; 0 = none).
     latency_steps: int = 0
     #: An evaluation whose trunk walked faster than this [mm/s] on the platform in any of its
@@ -235,6 +240,9 @@ class EvalSettings:
         for d, e in self.selection_conditions:
             if not (math.isfinite(d) and math.isfinite(e) and d > 0 and 0 < e < 180):
                 raise ValueError(f"selection_conditions: {[d, e]!r} out of range")
+        for d, e, m in self.selection_trunk_mass:
+            if not (all(map(math.isfinite, (d, e, m))) and d > 0 and 0 < e < 180 and m > 0):
+                raise ValueError(f"selection_trunk_mass: {[d, e, m]!r} out of range")
         for lat in self.selection_latency_steps:
             if not 0 <= lat <= env_config.MAX_LATENCY_STEPS:
                 raise ValueError(
