@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from doggo_sim.learning.sweep import main
-from doggo_sim.learning.sweep_stats import first_at, interval
+from doggo_sim.learning.sweep_stats import first_at, interval, read_curve
 
 TINY = {
     "total_steps": 300,
@@ -67,3 +67,43 @@ def test_time_bar_and_interval() -> None:
     assert est["median"] == 3.0 and est["worst"] == 1.0
     assert 2.0 <= est["iqm"] <= 4.0  # the interquartile mean ignores the outlier
     assert est["ci95"][0] <= est["iqm"] <= est["ci95"][1]
+
+
+def test_resume_continues_the_runs_of_a_stopped_sweep(tmp_path: Path) -> None:
+    """``--resume`` continues each existing run from its checkpoint to the new budget; the
+    joined curve goes on in steps and wall time, and the first run's log is kept."""
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump(TINY))
+    root = tmp_path / "sweep"
+    args = ["--configs", str(cfg), "--seeds", "0", "--out-dir", str(root), "--workers", "1"]
+    assert main([*args, "--total-steps", "300"]) == 0
+    first = read_curve(root / "tiny-s0")
+    log = root / "tiny-s0" / "train.log"
+    first_log = log.read_text()
+    assert first[-1]["steps"] == 300
+    assert main([*args, "--total-steps", "600", "--resume"]) == 0
+    curve = read_curve(root / "tiny-s0")
+    steps, walls = [r["steps"] for r in curve], [r["wall_s"] for r in curve]
+    assert steps[-1] == 600 and steps == sorted(set(steps)), steps
+    assert walls == sorted(walls) and walls[-1] > first[-1]["wall_s"], walls
+    assert log.read_text().startswith(first_log) and "train: resuming" in log.read_text()
+    doc = json.loads((root / "sweep.json").read_text())
+    assert doc["runs"][0]["steps"] == 600
+
+
+def test_a_resumed_curve_drops_the_lost_rows_and_counts_wall_time_on(tmp_path: Path) -> None:
+    """Rows after the checkpoint a run was continued from are gone (their actors too); the
+    continued rows' wall clock, which starts again from zero, counts on from the last kept."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "eval.csv").write_text(
+        "steps,wall_s,eta_pf,falls\n"
+        "0,1.0,-9.0,0\n5,100.0,10.0,0\n10,200.0,20.0,0\n15,300.0,30.0,0\n"
+        "15,30.0,31.0,0\n20,130.0,40.0,0\n"  # continued from the checkpoint at 10
+        "20,140.0,40.5,0\n"  # the final evaluation at the last periodic one's step
+        "25,20.0,50.0,0\n"  # continued from the checkpoint at 20 (wall from zero again)
+    )
+    curve = read_curve(run)
+    assert [r["steps"] for r in curve] == [0, 5, 10, 15, 20, 25]
+    assert [r["wall_s"] for r in curve] == [1.0, 100.0, 200.0, 230.0, 340.0, 360.0]
+    assert [r["eta_pf"] for r in curve[3:]] == [31.0, 40.5, 50.0]

@@ -7,7 +7,9 @@ one table with seed statistics.
 Each run is ``train --config C --seed S --run-dir OUT_DIR/<config>-s<seed>`` in its own
 process (one Ray task of one CPU each: ``local`` starts Ray on this machine with ``--workers``
 CPUs, an address joins a cluster whose nodes have this workspace installed).  A run that dies
-is reported with its exit status and the tail of its log, never dropped.  The gathered
+is reported with its exit status and the tail of its log, never dropped.  ``--resume`` goes on
+with a stopped sweep in the same OUT_DIR: a run whose directory exists continues from its last
+checkpoint (``train --resume``), the others start.  The gathered
 ``sweep.json``, ``sweep.md`` (per run and per config: the interquartile mean over seeds with a
 95 % bootstrap confidence interval by ``rliable``, the median and the worst seed) and
 ``curves.png`` go to OUT_DIR (:mod:`doggo_sim.learning.sweep_stats`).  Config names without a
@@ -21,6 +23,7 @@ import os
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from doggo_sim import cli
@@ -30,28 +33,45 @@ from doggo_sim.learning.train_config import CONFIG_DIR
 LOG_TAIL = 1500  #: characters of a dead run's log in the report
 
 
-def train_command(config: Path, seed: int, run_dir: Path, total_steps: int | None) -> list[str]:
-    """The ``train`` process of one run."""
-    cmd = [sys.executable, "-m", "doggo_sim.learning.train", "--config", str(config)]
-    cmd += ["--seed", str(seed), "--run-dir", str(run_dir), "--no-progress"]
-    return cmd + ([] if total_steps is None else ["--total-steps", str(total_steps)])
+@dataclass(frozen=True)
+class RunSpec:
+    """One training of a sweep: ``train --config C --seed S --run-dir D [--total-steps N]``,
+    with ``resume`` continuing D where it exists."""
+
+    config: str
+    seed: int
+    run_dir: str
+    total_steps: int | None = None
+    resume: bool = False
+
+    def command(self) -> list[str]:
+        """The ``train`` process of this run."""
+        cmd = [sys.executable, "-m", "doggo_sim.learning.train", "--config", self.config]
+        cmd += ["--seed", str(self.seed), "--run-dir", self.run_dir, "--no-progress"]
+        cmd += ["--resume"] if self.resume and Path(self.run_dir).is_dir() else []
+        n = self.total_steps
+        return cmd + ([] if n is None else ["--total-steps", str(n)])
 
 
-def run_training(config: str, seed: int, run_dir: str, total_steps: int | None) -> SweepRun:
-    """Run one training to its end (a Ray task); its output goes to ``run_dir/train.log``."""
-    out = Path(run_dir)
+def run_training(spec: RunSpec) -> SweepRun:
+    """Run one training to its end (a Ray task); its output goes to ``run_dir/train.log``
+    (appended to where the run is continued)."""
+    cmd = spec.command()
+    out = Path(spec.run_dir)
     out.mkdir(parents=True, exist_ok=True)
     log = out / "train.log"
     t0 = time.perf_counter()
-    with log.open("w") as f:
+    with log.open("a" if "--resume" in cmd else "w") as f:
         done = subprocess.run(
-            train_command(Path(config), seed, out, total_steps),
+            cmd,
             stdout=f,
             stderr=subprocess.STDOUT,
             env={**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"},
         )
     tail = log.read_text(errors="replace")[-LOG_TAIL:] if done.returncode else ""
-    return SweepRun(config, seed, run_dir, done.returncode, time.perf_counter() - t0, tail)
+    return SweepRun(
+        spec.config, spec.seed, spec.run_dir, done.returncode, time.perf_counter() - t0, tail
+    )
 
 
 def resolve_config(name: str) -> Path:
@@ -71,6 +91,7 @@ def run_sweep(
     total_steps: int | None,
     address: str,
     workers: int,
+    resume: bool = False,
 ) -> list[SweepRun]:
     """Every (config, seed) as a Ray task; results in config, seed order."""
     import ray
@@ -81,23 +102,19 @@ def run_sweep(
             kwargs["num_cpus"] = workers
         ray.init(address=address, **kwargs)
     task = ray.remote(num_cpus=1, max_retries=0)(run_training)
-    jobs = [
-        (
-            c,
-            s,
-            str(root / f"{c.stem}-s{s}"),
-            task.remote(str(c), s, str(root / f"{c.stem}-s{s}"), total_steps),
-        )
+    specs = [
+        RunSpec(str(c), s, str(root / f"{c.stem}-s{s}"), total_steps, resume)
         for c in configs
         for s in seeds
     ]
+    jobs = [(spec, task.remote(spec)) for spec in specs]
     runs = []
-    for config, seed, run_dir, ref in jobs:
+    for spec, ref in jobs:
         try:
             runs.append(ray.get(ref))
         except Exception as exc:  # a task Ray itself lost (a node died): reported, not dropped
-            runs.append(SweepRun(str(config), seed, run_dir, None, None, f"ray: {exc}"))
-        print(f"sweep: {Path(config).stem} seed {seed}: {_status(runs[-1])}", flush=True)
+            runs.append(SweepRun(spec.config, spec.seed, spec.run_dir, None, None, f"ray: {exc}"))
+        print(f"sweep: {Path(spec.config).stem} seed {spec.seed}: {_status(runs[-1])}", flush=True)
     return runs
 
 
@@ -116,6 +133,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--ray-address", default="local", help="'local' or a cluster address")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local Ray CPUs")
     ap.add_argument("--bar-eta-pf", type=float, default=70.5, help="the time bar's eta_PF [%%]")
+    ap.add_argument("--resume", action="store_true", help="continue the runs already in --out-dir")
     return ap
 
 
@@ -129,9 +147,17 @@ def main(argv: list[str] | None = None) -> int:
     except (argparse.ArgumentTypeError, ValueError) as exc:
         ap.error(str(exc))
     taken = [d for c in configs for s in seeds if (d := args.out_dir / f"{c.stem}-s{s}").exists()]
-    if taken:  # a second sweep into the same runs would mix their eval.csv rows
-        ap.error(f"{taken[0]} exists already: give the sweep a new --out-dir")
-    runs = run_sweep(configs, seeds, args.out_dir, args.total_steps, args.ray_address, args.workers)
+    if taken and not args.resume:  # a second sweep into the same runs would mix their rows
+        ap.error(f"{taken[0]} exists already: give the sweep a new --out-dir, or --resume")
+    runs = run_sweep(
+        configs,
+        seeds,
+        args.out_dir,
+        args.total_steps,
+        args.ray_address,
+        args.workers,
+        args.resume,
+    )
     write_report(runs, args.out_dir, args.bar_eta_pf)
     print(f"sweep: report in {args.out_dir / 'sweep.md'}")
     return 1 if any(r.died for r in runs) else 0

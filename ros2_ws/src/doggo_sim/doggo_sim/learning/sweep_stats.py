@@ -36,12 +36,31 @@ class SweepRun:
 
 
 def read_curve(run_dir: Path) -> list[dict[str, float]]:
-    """``eval.csv`` as rows of floats (empty where the run wrote none)."""
+    """``eval.csv`` as rows of floats (empty where the run wrote none), one row per step.
+
+    A run's final evaluation repeats its last periodic one's step: the final row is kept.  A
+    run continued with ``train --resume`` goes on from its last checkpoint in a new process
+    whose wall clock starts again from zero (or whose steps go back): the stopped process's
+    rows from the continued run's first step on (actors the checkpoint no longer holds) are
+    dropped, and the continued rows' ``wall_s`` counts on from the last row kept."""
     path = run_dir / "eval.csv"
     if not path.is_file():
         return []
     with path.open(newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    curve: list[dict[str, float]] = []
+    offset, last = 0.0, None
+    for row in rows:
+        if last is not None and (row["wall_s"] < last["wall_s"] or row["steps"] < last["steps"]):
+            curve = [r for r in curve if r["steps"] < row["steps"]]
+            offset = curve[-1]["wall_s"] if curve else 0.0
+        last = row
+        row = {**row, "wall_s": row["wall_s"] + offset}
+        if curve and curve[-1]["steps"] == row["steps"]:
+            curve[-1] = row
+        else:
+            curve.append(row)
+    return curve
 
 
 def first_at(curve: list[dict[str, float]], bar: float) -> tuple[float, float]:
