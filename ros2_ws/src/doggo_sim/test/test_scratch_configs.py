@@ -129,3 +129,24 @@ def test_the_stages_chain_in_steps_and_raise_what_they_say():
     assert [s.env.ramp_episode_fraction for s in stages] == [0.0, 0.4, 0.7, 0.7]
     assert [s.env.fall_penalty for s in stages] == [0.0, 0.0, 30.0, 30.0]
     assert [s.sac.learning_rate for s in stages] == [3e-4, 3e-4, 3e-4, 1e-4]
+
+
+def test_the_light_trunk_stage_goes_on_from_stage_5_with_what_it_says():
+    """Stage 6 (a candidate): stage 5 with a lighter trunk range, a wider observed velocity
+    scale and the light trunk in the selection; still no teacher."""
+    stage5 = load_config(CONFIG_DIR / "scratch_rig_stage5_still.yaml")
+    stage6 = load_config(CONFIG_DIR / "scratch_rig_stage6_light.yaml")
+    assert stage6.demonstrations.controller is None and stage6.demonstrations.bc_weight == 0.0
+    assert set(_differences(stage5.as_dict(), stage6.as_dict())) == {
+        "total_steps",
+        "randomization.trunk_mass_kg",
+        "randomization.velocity_scale",
+        "eval.selection_trunk_mass",
+    }
+    assert stage6.total_steps > stage5.total_steps
+    assert stage6.randomization.trunk_mass_kg[0] < stage5.randomization.trunk_mass_kg[0]
+    assert stage6.randomization.velocity_scale[1] > stage5.randomization.velocity_scale[1]
+    assert all(
+        m < stage5.randomization.trunk_mass_kg[0] + 0.5
+        for *_, m in stage6.eval.selection_trunk_mass
+    )
