@@ -44,11 +44,16 @@ class RunSpec:
     total_steps: int | None = None
     resume: bool = False
 
+    @property
+    def continues(self) -> bool:
+        """Whether the run goes on in an existing run directory."""
+        return self.resume and Path(self.run_dir).is_dir()
+
     def command(self) -> list[str]:
         """The ``train`` process of this run."""
         cmd = [sys.executable, "-m", "doggo_sim.learning.train", "--config", self.config]
         cmd += ["--seed", str(self.seed), "--run-dir", self.run_dir, "--no-progress"]
-        cmd += ["--resume"] if self.resume and Path(self.run_dir).is_dir() else []
+        cmd += ["--resume"] if self.continues else []
         n = self.total_steps
         return cmd + ([] if n is None else ["--total-steps", str(n)])
 
@@ -56,12 +61,12 @@ class RunSpec:
 def run_training(spec: RunSpec) -> SweepRun:
     """Run one training to its end (a Ray task); its output goes to ``run_dir/train.log``
     (appended to where the run is continued)."""
-    cmd = spec.command()
+    cmd, mode = spec.command(), "a" if spec.continues else "w"
     out = Path(spec.run_dir)
     out.mkdir(parents=True, exist_ok=True)
     log = out / "train.log"
     t0 = time.perf_counter()
-    with log.open("a" if "--resume" in cmd else "w") as f:
+    with log.open(mode) as f:
         done = subprocess.run(
             cmd,
             stdout=f,

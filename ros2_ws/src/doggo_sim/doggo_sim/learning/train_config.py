@@ -123,7 +123,9 @@ class EnvSettings:
         """The training episode (``seconds``: an evaluation's length, without the drift limit),
         with ``trunk_mass_kg`` or else the overlay's trunk mass."""
         v = self.sim_params_values
-        mass = trunk_mass_kg if trunk_mass_kg is not None or v is None else v.trunk_mass_kg
+        mass = trunk_mass_kg
+        if mass is None and v is not None:
+            mass = v.trunk_mass_kg
         if seconds is not None:
             return env_config.EpisodeConfig(seconds=seconds, trunk_mass_kg=mass)
         return env_config.EpisodeConfig(
@@ -205,6 +207,16 @@ class SacSettings:
         return kwargs
 
 
+def _condition_ok(delta_deg_s: float, epsilon_deg: float) -> bool:
+    """A bench condition an evaluation can run: delta > 0 [deg/s], 0 < epsilon < 180 [deg]."""
+    return (
+        math.isfinite(delta_deg_s)
+        and math.isfinite(epsilon_deg)
+        and delta_deg_s > 0
+        and (0 < epsilon_deg < 180)
+    )
+
+
 @dataclass(frozen=True)
 class EvalSettings:
     """``eval:``: the periodic deterministic evaluations and the choice of ``best_policy.pt``."""
@@ -238,10 +250,10 @@ class EvalSettings:
 
     def __post_init__(self) -> None:
         for d, e in self.selection_conditions:
-            if not (math.isfinite(d) and math.isfinite(e) and d > 0 and 0 < e < 180):
+            if not _condition_ok(d, e):
                 raise ValueError(f"selection_conditions: {[d, e]!r} out of range")
         for d, e, m in self.selection_trunk_mass:
-            if not (all(map(math.isfinite, (d, e, m))) and d > 0 and 0 < e < 180 and m > 0):
+            if not (_condition_ok(d, e) and math.isfinite(m) and m > 0):
                 raise ValueError(f"selection_trunk_mass: {[d, e, m]!r} out of range")
         for lat in self.selection_latency_steps:
             if not 0 <= lat <= env_config.MAX_LATENCY_STEPS:

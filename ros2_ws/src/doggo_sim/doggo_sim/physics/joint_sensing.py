@@ -2,8 +2,8 @@
 
 The position rounded to the encoder count, the velocity the PLL's, delayed by 2 / bandwidth
 and interpolated between the physics steps.  Both engines' worlds step their joints through
-:meth:`FirmwareEstimates.drive` (the estimates and the cascade in one loop: the hot path) and
-read them through :meth:`FirmwareEstimates.estimates`.
+:meth:`FirmwareEstimates.drive` (the cascade on the estimates) and read them through
+:meth:`FirmwareEstimates.estimates`.
 """
 
 from __future__ import annotations
@@ -51,20 +51,6 @@ class FirmwareEstimates:
     ) -> list[float]:
         """The link torques [N·m] the motors produce this physics step: ``act``'s cascade
         (:meth:`LinkActuator.torques`) on the estimates of the true states ``q``, ``dq``, times
-        the motor strength; the velocities become the PLL delay's history.  The same
-        operations in the same order as those two calls, in one loop."""
-        prev, self._prev = self._prev, dq
-        pg, kd, vl, lim = act.pos_gain, act.damping, act.vel_limit, act.torque_limit
-        c, w = self._counts, self._weight
-        out = []
-        if self._enabled:
-            for t, x, v, p in zip(targets, q, dq, prev, strict=True):
-                e = pg * (t - round(x * c) / c)
-                tau = kd * ((vl if e > vl else -vl if e < -vl else e) - (v + w * (p - v)))
-                out.append(strength * (lim if tau > lim else -lim if tau < -lim else tau))
-        else:
-            for t, x, v in zip(targets, q, dq, strict=True):
-                e = pg * (t - x)
-                tau = kd * ((vl if e > vl else -vl if e < -vl else e) - v)
-                out.append(strength * (lim if tau > lim else -lim if tau < -lim else tau))
-        return out
+        the motor strength; the velocities become the PLL delay's history."""
+        eq, edq = self.estimates(q, dq, advance=True)
+        return [strength * x for x in act.torques(targets, eq, edq)]
